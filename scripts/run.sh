@@ -1,0 +1,21 @@
+#!/usr/bin/env bash
+# Install sotseq into a virtual environment and run the main job on the embedded defaults:
+# generate a noisy Talos reach motion from a known stack and plot its task-space trajectories.
+# Usage: ./scripts/run.sh [output folder, default ./out]
+set -euo pipefail
+cd "$(dirname "$0")/.."
+venv="${SOTSEQ_VENV:-.venv}"
+out="${1:-out}"
+python="${PYTHON:-python3.11}"
+command -v "$python" >/dev/null 2>&1 || python=python3
+if [ ! -x "$venv/bin/python" ]; then
+    "$python" -m venv "$venv"
+fi
+"$venv/bin/python" -m pip install --quiet --upgrade pip
+"$venv/bin/python" -m pip install --quiet .
+mkdir -p "$out"
+"$venv/bin/sotseq" robots
+"$venv/bin/sotseq" simulate reach-task --seed 0 --noisy -o "$out/reach-task.npz"
+"$venv/bin/sotseq" plot "$out/reach-task.npz" -o "$out/reach-task.png"
+"$venv/bin/sotseq" simulate boxing --seed 0 --noisy -o "$out/boxing.npz"
+"$venv/bin/sotseq" plot "$out/boxing.npz" --tasks right_hand,left_hand,com,gaze -o "$out/boxing.png"

@@ -1,0 +1,21 @@
+#!/usr/bin/env bash
+# Install sotseq with its test extras into a virtual environment and run the whole test suite.
+# Usage: ./scripts/test.sh [pytest arguments]      (SOTSEQ_VENV=path picks the venv, default .venv)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+venv="${SOTSEQ_VENV:-.venv}"
+python="${PYTHON:-python3.11}"
+command -v "$python" >/dev/null 2>&1 || python=python3
+if [ ! -x "$venv/bin/python" ]; then
+    "$python" -m venv "$venv"
+fi
+"$venv/bin/python" -m pip install --quiet --upgrade pip
+"$venv/bin/python" -m pip install --quiet ".[test]"
+echo "== ruff"
+"$venv/bin/ruff" check .
+"$venv/bin/ruff" format --check .
+echo "== mypy"
+"$venv/bin/mypy"
+echo "== pytest"
+# The installed package is what runs (pytest, not python -m pytest, keeps the repo off sys.path).
+cd tests && exec "../$venv/bin/pytest" -c ../pyproject.toml --rootdir .. "$@"

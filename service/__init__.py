@@ -1,0 +1,1 @@
+"""The sotseq REST service (FastAPI), a thin layer over the library: not written yet."""

@@ -1,0 +1,60 @@
+"""The kinematics sweep: every candidate's feature and Jacobian at every frame, computed once.
+
+One pinocchio pass per frame (:class:`~sotseq.tasks.KinematicState`) feeds every candidate;
+the results are stacked over time so later stages work on ``(T, m, nv)`` arrays instead of
+calling pinocchio again. This sweep is the floor no identifier avoids, and the reference the
+benchmarks divide by.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass
+
+import numpy as np
+
+from sotseq.motion import Motion
+from sotseq.robots import RobotModel
+from sotseq.tasks import KinematicState, Task
+
+
+@dataclass(frozen=True)
+class KinematicsSweep:
+    """Features and Jacobians of candidate tasks over a motion.
+
+    Attributes:
+        names: candidate names, in library order.
+        features: name → ``(T, feature_dim)`` s(q(t)).
+        jacobians: name → ``(T, feature_dim, nv)`` ∂s/∂q at q(t) (empty if not computed).
+        times: ``(T,)`` [s].
+    """
+
+    names: tuple[str, ...]
+    features: dict[str, np.ndarray]
+    jacobians: dict[str, np.ndarray]
+    times: np.ndarray
+
+
+def sweep_kinematics(
+    robot: RobotModel, motion: Motion, tasks: Iterable[Task], jacobians: bool = True
+) -> KinematicsSweep:
+    """Evaluate ``tasks`` at every frame of ``motion`` (one kinematics pass per frame)."""
+    tasks = list(tasks)
+    n_frames = motion.n_frames
+    features = {t.name: np.empty((n_frames, t.feature_dim)) for t in tasks}
+    stacked = (
+        {t.name: np.empty((n_frames, t.feature_dim, robot.nv)) for t in tasks} if jacobians else {}
+    )
+    state = KinematicState(robot)
+    for k, q in enumerate(motion.q):
+        state.update(q)
+        for task in tasks:
+            features[task.name][k] = task.feature(state)
+            if jacobians:
+                stacked[task.name][k] = task.feature_jacobian(state)
+    return KinematicsSweep(
+        names=tuple(t.name for t in tasks),
+        features=features,
+        jacobians=stacked,
+        times=motion.times,
+    )

@@ -1,0 +1,64 @@
+"""Gaze: point a head axis at a 3-D point; a 2-D image-plane error.
+
+With c = Rᵀ(p* − o) the target point in the gaze frame (o, R its placement) and the optical axis
+along the frame's x, the error is the pinhole projection e = (c_y / c_x, c_z / c_x): zero when
+the axis goes through p*. With the frame's LOCAL velocity (v, ω), ċ = −ω × c − v, so
+∂c/∂q = −J_v + [c]ₓ J_ω, and the quotient rule gives J.
+
+The feature (for plots and fitting) is the axis direction in the world, s = R x̂ (unit, 2 DoF),
+with ∂s/∂q = −R [x̂]ₓ J_ω. Targets are points [m] in front of the frame (c_x > 0).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from sotseq.tasks.task import FrameTask, KinematicState
+
+_AXIS = np.array([1.0, 0.0, 0.0])
+_MIN_DEPTH = 1e-3  # [m] targets closer to the image plane than this are clipped to it
+
+
+class GazeTask(FrameTask):
+    """Head gaze toward a point (2-D error, 3-D target)."""
+
+    kind = "gaze"
+
+    @property
+    def dim(self) -> int:
+        return 2
+
+    @property
+    def feature_dim(self) -> int:
+        return 3
+
+    def feature(self, state: KinematicState) -> np.ndarray:
+        return np.array(self.placement(state).rotation @ _AXIS)
+
+    def feature_jacobian(self, state: KinematicState) -> np.ndarray:
+        rotation = self.placement(state).rotation
+        angular = self.frame_jacobian(state, pin.LOCAL)[3:]
+        return -rotation @ pin.skew(_AXIS) @ angular
+
+    def target_in_frame(self, state: KinematicState, target: np.ndarray) -> np.ndarray:
+        """c = Rᵀ(p* − o): ``(3,)`` [m]."""
+        placement = self.placement(state)
+        return np.array(placement.rotation.T @ (target - placement.translation))
+
+    def error(self, state: KinematicState, target: np.ndarray) -> np.ndarray:
+        c = self.target_in_frame(state, target)
+        depth = max(c[0], _MIN_DEPTH)
+        return np.array([c[1] / depth, c[2] / depth])
+
+    def jacobian(self, state: KinematicState, target: np.ndarray) -> np.ndarray:
+        c = self.target_in_frame(state, target)
+        local = self.frame_jacobian(state, pin.LOCAL)
+        dc = -local[:3] + pin.skew(c) @ local[3:]
+        depth = max(c[0], _MIN_DEPTH)
+        return np.vstack(
+            [
+                (dc[1] * depth - c[1] * dc[0]) / depth**2,
+                (dc[2] * depth - c[2] * dc[0]) / depth**2,
+            ]
+        )

@@ -1,0 +1,83 @@
+"""The installed ``sotseq`` command, run as a user runs it (a subprocess)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sotseq.motion_io import read_motion
+
+SOTSEQ = str(Path(sys.executable).with_name("sotseq"))
+
+
+def run(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([SOTSEQ, *args], capture_output=True, text=True, timeout=300)
+
+
+def test_robots_lists_talos_with_candidates() -> None:
+    result = run("robots")
+    assert result.returncode == 0, result.stderr
+    assert "talos" in result.stdout and "39" in result.stdout and "38" in result.stdout
+    assert "feet_distance" in result.stdout
+
+
+def test_simulate_then_plot(tmp_path: Path) -> None:
+    motion_path = tmp_path / "m.npz"
+    result = run("simulate", "reach-task", "--seed", "0", "-o", str(motion_path))
+    assert result.returncode == 0, result.stderr
+    assert "left_hand" in result.stdout and "right_hand" in result.stdout
+    motion = read_motion(motion_path)
+    assert motion.n_frames == 601 and motion.robot == "talos"
+    figure = tmp_path / "m.png"
+    result = run("plot", str(motion_path), "-o", str(figure))
+    assert result.returncode == 0, result.stderr
+    assert figure.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_simulate_count_and_noise(tmp_path: Path) -> None:
+    result = run(
+        "simulate", "scale", "--seed", "4", "--count", "2", "--noisy", "-o", str(tmp_path / "s.csv")
+    )
+    assert result.returncode == 0, result.stderr
+    first, second = (read_motion(tmp_path / f"s_{i:03d}.csv") for i in range(2))
+    assert not np.allclose(first.q, second.q)
+    clean = run("simulate", "scale", "--seed", "4", "-o", str(tmp_path / "c.npz"))
+    assert clean.returncode == 0, clean.stderr
+    residual = first.q[:, 7:] - read_motion(tmp_path / "c.npz").q[:, 7:]
+    assert residual.std() == pytest.approx(1e-3, rel=0.05)
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (("plot", "absent.npz", "-o", "x.png"), "motion file absent.npz does not exist"),
+        (("simulate", "scale", "--robot", "hrp2", "-o", "x.npz"), "talos only"),
+        (("simulate", "scale", "--noise", "-1", "-o", "x.npz"), "noise σ must be ≥ 0"),
+        (("simulate", "scale", "-o", "x.bvhx"), "unsupported motion file"),
+        (("plot", "m.json", "-o", "x.png"), "cannot read JSON motion"),
+        (("plot", "hrp2.json", "-o", "x.png"), "unknown robot 'hrp2'; known: g1, human"),
+    ],
+)
+def test_errors_are_one_line_and_nonzero(tmp_path: Path, args: tuple[str, ...], message: str):
+    (tmp_path / "m.json").write_text("{broken")
+    (tmp_path / "hrp2.json").write_text('{"robot": "hrp2", "dt": 0.005, "q": [[0.0], [0.0]]}')
+    result = subprocess.run(
+        [SOTSEQ, *args], capture_output=True, text=True, timeout=300, cwd=tmp_path
+    )
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1, result.stderr
+    assert lines[0].startswith("sotseq: error: ") and message in lines[0]
+    assert "Traceback" not in result.stderr
+
+
+def test_plot_with_unknown_task_name(tmp_path: Path) -> None:
+    motion_path = tmp_path / "m.npz"
+    assert run("simulate", "reach-no-task", "-o", str(motion_path)).returncode == 0
+    result = run("plot", str(motion_path), "--tasks", "right_hand,third_arm", "-o", "x.png")
+    assert result.returncode == 2
+    assert "unknown task 'third_arm'; known: com" in result.stderr
