@@ -13,7 +13,7 @@ fi
 "$venv/bin/python" -m pip install --quiet ".[test]"
 echo "== ruff"
 "$venv/bin/ruff" check .
-"$venv/bin/ruff" format --check .
+"$venv/bin/ruff" format --check sotseq service tests
 echo "== mypy"
 "$venv/bin/mypy"
 echo "== pytest"

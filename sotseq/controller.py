@@ -49,7 +49,8 @@ class StackEntry:
     Attributes:
         task: the task function.
         gain: λ [1/s] of the exponential reference ė* = −λe.
-        target: s* ``(target_dim,)``; None holds the feature where it is when the phase starts.
+        target: s* ``(target_dim,)``; None holds the feature where it is when the phase starts
+            (for tasks whose target is a feature value, :attr:`Task.holdable`).
         held: a constraint (contact, feature kept still) rather than a task to recognise.
     """
 
@@ -68,8 +69,10 @@ class StackEntry:
                     f"task {self.task.name!r}: target must have {self.task.target_dim} "
                     f"values, got shape {target.shape}"
                 )
+            if not np.all(np.isfinite(target)):
+                raise ControllerError(f"task {self.task.name!r}: target must be finite")
             object.__setattr__(self, "target", target)
-        elif self.task.target_dim != self.task.feature_dim:
+        elif not self.task.holdable:
             raise ControllerError(
                 f"task {self.task.name!r} ({self.task.kind}) cannot hold its feature: give a target"
             )
@@ -251,17 +254,15 @@ class StackOfTasksController:
                 q = pin.integrate(model, q, v2 * h)
                 saturated[k] |= hit1 or hit2
             trajectory[k] = q
-        while len(resolved) < len(phases):  # phases starting after the end
-            resolved.append(tuple())
+        end = (n_frames - 1) * dt  # phases starting at or after the last sample never ran
         segments = []
-        for i, (phase, phase_targets) in enumerate(zip(phases, resolved, strict=True)):
-            if phase.t_start > duration:
-                break
-            t_end = phases[i + 1].t_start if i + 1 < len(phases) else duration
+        for i, phase_targets in enumerate(resolved):
+            phase = phases[i]
+            t_end = phases[i + 1].t_start if i + 1 < len(resolved) else end
             segments.append(
                 {
                     "t_start": float(phase.t_start),
-                    "t_end": float(min(t_end, duration)),
+                    "t_end": float(t_end),
                     "label": phase.label,
                     "tasks": [
                         task_record(e, p, tgt)

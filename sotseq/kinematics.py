@@ -36,18 +36,26 @@ class KinematicsSweep:
 
 
 def sweep_kinematics(
-    robot: RobotModel, motion: Motion, tasks: Iterable[Task], jacobians: bool = True
+    robot: RobotModel,
+    motion: Motion,
+    tasks: Iterable[Task],
+    jacobians: bool = True,
+    q: np.ndarray | None = None,
 ) -> KinematicsSweep:
-    """Evaluate ``tasks`` at every frame of ``motion`` (one kinematics pass per frame)."""
+    """Evaluate ``tasks`` at every frame of ``motion`` (one kinematics pass per frame).
+
+    ``q`` ``(T, nq)`` replaces the motion's configurations (e.g. the smoothed ones).
+    """
     tasks = list(tasks)
-    n_frames = motion.n_frames
+    configurations = motion.q if q is None else q
+    n_frames = configurations.shape[0]
     features = {t.name: np.empty((n_frames, t.feature_dim)) for t in tasks}
     stacked = (
         {t.name: np.empty((n_frames, t.feature_dim, robot.nv)) for t in tasks} if jacobians else {}
     )
     state = KinematicState(robot)
-    for k, q in enumerate(motion.q):
-        state.update(q)
+    for k, configuration in enumerate(configurations):
+        state.update(configuration)
         for task in tasks:
             features[task.name][k] = task.feature(state)
             if jacobians:
@@ -56,5 +64,5 @@ def sweep_kinematics(
         names=tuple(t.name for t in tasks),
         features=features,
         jacobians=stacked,
-        times=motion.times,
+        times=np.arange(n_frames) * motion.dt,
     )

@@ -80,8 +80,8 @@ def _mirror(point: np.ndarray) -> np.ndarray:
 
 def add_joint_noise(motion: Motion, sigma: float, rng: np.random.Generator) -> Motion:
     """Gaussian noise σ [rad] on the joint coordinates (the root is left as it is)."""
-    if sigma < 0:
-        raise ScenarioError(f"noise σ must be ≥ 0, got {sigma}")
+    if not np.isfinite(sigma) or sigma < 0:
+        raise ScenarioError(f"noise σ must be a finite number ≥ 0, got {sigma}")
     if sigma == 0:
         return motion
     robot = load_robot(motion.robot)
@@ -244,7 +244,7 @@ def _boxing_targets(
 
 
 def boxing(bench: _Bench, rng: np.random.Generator, duration: float | None) -> Simulation:
-    duration = duration or float(rng.uniform(6.0, 10.0))
+    duration = round((duration or float(rng.uniform(6.0, 10.0))) / DT) * DT
     q0 = _stance(bench.robot)
     guard = (bench.feature("right_hand", q0), bench.feature("left_hand", q0))
     held = bench.held("left_foot", "right_foot", "com", q=q0)

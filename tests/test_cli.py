@@ -56,7 +56,10 @@ def test_simulate_count_and_noise(tmp_path: Path) -> None:
     [
         (("plot", "absent.npz", "-o", "x.png"), "motion file absent.npz does not exist"),
         (("simulate", "scale", "--robot", "hrp2", "-o", "x.npz"), "talos only"),
-        (("simulate", "scale", "--noise", "-1", "-o", "x.npz"), "noise σ must be ≥ 0"),
+        (
+            ("simulate", "scale", "--noise", "-1", "-o", "x.npz"),
+            "noise σ must be a finite number ≥ 0",
+        ),
         (("simulate", "scale", "-o", "x.bvhx"), "unsupported motion file"),
         (("plot", "m.json", "-o", "x.png"), "cannot read JSON motion"),
         (("plot", "hrp2.json", "-o", "x.png"), "unknown robot 'hrp2'; known: g1, human"),

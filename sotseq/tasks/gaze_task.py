@@ -33,6 +33,10 @@ class GazeTask(FrameTask):
     def feature_dim(self) -> int:
         return 3
 
+    @property
+    def holdable(self) -> bool:
+        return False  # the target is a point, the feature a direction
+
     def feature(self, state: KinematicState) -> np.ndarray:
         return np.array(self.placement(state).rotation @ _AXIS)
 
@@ -55,10 +59,11 @@ class GazeTask(FrameTask):
         c = self.target_in_frame(state, target)
         local = self.frame_jacobian(state, pin.LOCAL)
         dc = -local[:3] + pin.skew(c) @ local[3:]
-        depth = max(c[0], _MIN_DEPTH)
+        if c[0] <= _MIN_DEPTH:  # clipped depth: a constant denominator
+            return dc[1:] / _MIN_DEPTH
         return np.vstack(
             [
-                (dc[1] * depth - c[1] * dc[0]) / depth**2,
-                (dc[2] * depth - c[2] * dc[0]) / depth**2,
+                (dc[1] * c[0] - c[1] * dc[0]) / c[0] ** 2,
+                (dc[2] * c[0] - c[2] * dc[0]) / c[0] ** 2,
             ]
         )

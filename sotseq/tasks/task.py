@@ -77,6 +77,11 @@ class Task(ABC):
         """Dimension of the target s* (equal to :attr:`feature_dim` for vector tasks)."""
         return self.feature_dim
 
+    @property
+    def holdable(self) -> bool:
+        """Whether a feature value is a valid target (so the task can hold where it is)."""
+        return True
+
     @abstractmethod
     def feature(self, state: KinematicState) -> np.ndarray:
         """s(q): ``(feature_dim,)``."""
