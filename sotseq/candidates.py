@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import json
 import os
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -54,6 +54,12 @@ class CandidateLibrary:
 
     def __len__(self) -> int:
         return len(self._tasks)
+
+    def check(self, names: Sequence[str]) -> None:
+        """Raise :class:`UnknownTaskError` (listing the known names) for a name not here."""
+        for name in names:
+            if name not in self._tasks:
+                raise UnknownTaskError(name, self._tasks)
 
     def subset(self, names: list[str]) -> CandidateLibrary:
         return CandidateLibrary(self.robot, [self[n] for n in names])

@@ -6,25 +6,38 @@ Library errors (:class:`~sotseq.errors.SotseqError`) become one line on stderr a
 from __future__ import annotations
 
 import argparse
+import json
 import logging
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+import numpy as np
 from rich.console import Console
 from rich.table import Table
 
 from sotseq import __version__
+from sotseq.atomic import atomic_write
 from sotseq.candidates import load_candidates
 from sotseq.errors import CandidateLibraryError, SotseqError
+from sotseq.evaluation import evaluate_identification
+from sotseq.identification import (
+    IdentificationSettings,
+    Stack,
+    identify_stack,
+    prepare_identification,
+    projected_motion_norms,
+    stack_to_json,
+)
 from sotseq.kinematics import sweep_kinematics
 from sotseq.motion_io import read_motion, write_motion
-from sotseq.plotting import plot_task_trajectories
+from sotseq.plotting import plot_identification, plot_projection_norms, plot_task_trajectories
+from sotseq.replay import replay_stack
 from sotseq.robots import known_robots, load_robot
 from sotseq.scenarios import DEFAULT_NOISE, SCENARIOS, generate
 
 EXIT_ERROR = 2
-console = Console()
+console = Console(width=None if sys.stdout.isatty() else 150)
 
 
 def _cmd_robots(args: argparse.Namespace) -> int:
@@ -91,6 +104,145 @@ def _cmd_plot(args: argparse.Namespace) -> int:
     return 0
 
 
+def _names(text: str | None) -> list[str] | None:
+    return None if text is None else [n for n in text.split(",") if n]
+
+
+def _settings(args: argparse.Namespace) -> IdentificationSettings:
+    if args.window <= 0:
+        raise SotseqError(f"--window must be > 0 s, got {args.window}")
+    if args.noise is not None and not (args.noise >= 0 and np.isfinite(args.noise)):
+        raise SotseqError(f"--noise must be a finite σ ≥ 0 [rad], got {args.noise}")
+    return IdentificationSettings(window=args.window, noise_std=args.noise)
+
+
+def _vector(values: np.ndarray) -> str:
+    return "(" + ", ".join(f"{v:+.3f}" for v in values) + ")"
+
+
+def _print_stack(stack: Stack) -> None:
+    table = Table(title=f"recognised stack ({stack.t_start:.2f}–{stack.t_end:.2f} s)")
+    for column in (
+        "#",
+        "task",
+        "kind",
+        "frame",
+        "target",
+        "gain [1/s]",
+        "R²",
+        "explained",
+        "conf.",
+    ):
+        table.add_column(column)
+    for task in stack.tasks:
+        table.add_row(
+            str(task.priority),
+            task.name + (f" (≡ {', '.join(task.alternatives)})" if task.alternatives else ""),
+            task.kind,
+            task.frame or "-",
+            _vector(task.target),
+            f"{task.gain:.3f}",
+            f"{task.r2:.4f}",
+            f"{task.explained:.1%}",
+            f"{task.confidence:.2f}",
+        )
+    console.print(table)
+    held = ", ".join(f"{c.name} ({c.reason})" for c in stack.constraints) or "none"
+    console.print(
+        f"constraints: {held}\nremaining motion after each selection: "
+        + " → ".join(f"{r:.3g}" for r in stack.remaining_ratio)
+        + f"\nunexplained {stack.unexplained:.1%}, confidence {stack.confidence:.2f}, "
+        f"noise σ {stack.noise_std:.2g} rad",
+        highlight=False,
+    )
+
+
+def _cmd_identify(args: argparse.Namespace) -> int:
+    motion = read_motion(args.motion, robot=args.robot)
+    robot = load_robot(motion.robot)
+    library = load_candidates(robot, args.candidates)
+    stack = identify_stack(
+        motion, library, contacts=_names(args.contacts), settings=_settings(args)
+    )
+    _print_stack(stack)
+    if args.output:
+        with atomic_write(args.output, "w") as handle:
+            json.dump(stack_to_json(stack), handle, indent=2)
+        console.print(f"wrote {args.output}", highlight=False)
+    if args.plot:
+        plot_identification(stack, args.plot, title=str(args.motion))
+        console.print(f"wrote {args.plot}", highlight=False)
+    if args.replay:
+        replay = replay_stack(stack, motion, library)
+        write_motion(replay.motion, args.replay)
+        worst = max(replay.feature_rms.values(), default=0.0)
+        console.print(
+            f"wrote {args.replay}: replay joint RMS {replay.joint_rms:.2e} rad, "
+            f"worst task RMS {worst:.2e}",
+            highlight=False,
+        )
+    return 0
+
+
+def _cmd_projection(args: argparse.Namespace) -> int:
+    curves = {}
+    names = _names(args.tasks) or []
+    for path in args.motions:
+        motion = read_motion(path, robot=args.robot)
+        context = prepare_identification(motion, settings=_settings(args))
+        contacts = _names(args.contacts)
+        norms = projected_motion_norms(
+            context, names, motion.contacts if contacts is None else contacts
+        )
+        curves[Path(path).stem] = (motion.times, norms[-1])
+        energy = float(np.sum(norms[-1] ** 2) * motion.dt)
+        console.print(f"{path}: ∫‖P q̇‖² dt = {energy:.4g}", highlight=False)
+    out = plot_projection_norms(curves, args.output, title=f"projected out: {', '.join(names)}")
+    console.print(f"wrote {out}", highlight=False)
+    return 0
+
+
+def _cmd_evaluate(args: argparse.Namespace) -> int:
+    from rich.progress import Progress
+
+    if args.n < 1:
+        raise SotseqError(f"--n must be ≥ 1, got {args.n}")
+    with Progress(console=console, transient=True) as progress:
+        bar = progress.add_task(f"{args.scenario}", total=args.n)
+        report = evaluate_identification(
+            args.scenario,
+            count=args.n,
+            noise=args.noise,
+            first_seed=args.seed,
+            replay=not args.no_replay,
+            progress=lambda done: progress.update(bar, completed=done),
+        )
+    summary = report.summary()
+    table = Table(title=f"{args.scenario}, {args.n} motions, σ = {args.noise:g} rad")
+    table.add_column("figure")
+    table.add_column("value")
+    for key, value in summary.items():
+        table.add_row(key, f"{value:.4g}" if isinstance(value, float) else str(value))
+    console.print(table)
+    wrong = [r for r in report.results if not r.exact]
+    for result in wrong:
+        console.print(
+            f"seed {result.seed}: truth {list(result.truth)} recognised {list(result.recognised)}",
+            highlight=False,
+        )
+    if args.json:
+        with atomic_write(args.json, "w") as handle:
+            json.dump({"scenario": args.scenario, "noise": args.noise, **summary}, handle, indent=2)
+    return 0
+
+
+def _identification_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--robot", default=None, help="override the robot the file names")
+    parser.add_argument("--contacts", default=None, help="comma-separated candidate names")
+    parser.add_argument("--window", type=float, default=0.1, help="velocity filter window [s]")
+    parser.add_argument("--noise", type=float, default=None, help="joint noise σ [rad] if known")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="sotseq", description="Recognise the stack of tasks behind humanoid motions."
@@ -122,6 +274,33 @@ def build_parser() -> argparse.ArgumentParser:
     plot.add_argument("--tasks", default=None, help="comma-separated candidate names")
     plot.add_argument("-o", "--output", required=True, help="figure file (.png/.pdf/.svg)")
     plot.set_defaults(run=_cmd_plot)
+
+    identify = commands.add_parser("identify", help="recognise the stack of tasks of a motion")
+    identify.add_argument("motion")
+    _identification_options(identify)
+    identify.add_argument("--candidates", default=None, help="candidate library file")
+    identify.add_argument("-o", "--output", default=None, help="stack JSON file")
+    identify.add_argument("--plot", default=None, help="figure of the fits and projections")
+    identify.add_argument("--replay", default=None, help="re-simulated motion file (imitation)")
+    identify.set_defaults(run=_cmd_identify)
+
+    projection = commands.add_parser(
+        "projection", help="plot ‖P q̇‖ of motions after projecting out tasks (paper Fig. 3)"
+    )
+    projection.add_argument("motions", nargs="+")
+    _identification_options(projection)
+    projection.add_argument("--tasks", required=True, help="comma-separated candidate names")
+    projection.add_argument("-o", "--output", required=True, help="figure file")
+    projection.set_defaults(run=_cmd_projection)
+
+    evaluate = commands.add_parser("evaluate", help="identification accuracy on a scenario set")
+    evaluate.add_argument("--scenario", choices=sorted(SCENARIOS), default="scale")
+    evaluate.add_argument("--n", type=int, default=20, help="motions (seeds seed…seed+n−1)")
+    evaluate.add_argument("--noise", type=float, default=DEFAULT_NOISE, help="σ [rad]")
+    evaluate.add_argument("--seed", type=int, default=0)
+    evaluate.add_argument("--no-replay", action="store_true", help="skip the replay check")
+    evaluate.add_argument("--json", default=None, help="write the figures as JSON")
+    evaluate.set_defaults(run=_cmd_evaluate)
     return parser
 
 

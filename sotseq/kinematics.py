@@ -27,12 +27,14 @@ class KinematicsSweep:
         features: name → ``(T, feature_dim)`` s(q(t)).
         jacobians: name → ``(T, feature_dim, nv)`` ∂s/∂q at q(t) (empty if not computed).
         times: ``(T,)`` [s].
+        extras: name → {key → ``(T, ...)``}, what :meth:`Task.extras` adds (gaze: the frame).
     """
 
     names: tuple[str, ...]
     features: dict[str, np.ndarray]
     jacobians: dict[str, np.ndarray]
     times: np.ndarray
+    extras: dict[str, dict[str, np.ndarray]]
 
 
 def sweep_kinematics(
@@ -53,16 +55,25 @@ def sweep_kinematics(
     stacked = (
         {t.name: np.empty((n_frames, t.feature_dim, robot.nv)) for t in tasks} if jacobians else {}
     )
-    state = KinematicState(robot)
+    state = KinematicState(robot).update(configurations[0])
+    extras = {
+        t.name: {key: np.empty((n_frames, *np.shape(v))) for key, v in t.extras(state).items()}
+        for t in tasks
+    }
+    extras = {name: value for name, value in extras.items() if value}
     for k, configuration in enumerate(configurations):
         state.update(configuration)
         for task in tasks:
             features[task.name][k] = task.feature(state)
             if jacobians:
                 stacked[task.name][k] = task.feature_jacobian(state)
+            if task.name in extras:
+                for key, value in task.extras(state).items():
+                    extras[task.name][key][k] = value
     return KinematicsSweep(
         names=tuple(t.name for t in tasks),
         features=features,
         jacobians=stacked,
         times=np.arange(n_frames) * motion.dt,
+        extras=extras,
     )

@@ -1,4 +1,4 @@
-"""Figures written to files (matplotlib, Agg backend): task-space trajectories over time."""
+"""Figures written to files (matplotlib, Agg backend): trajectories, fits, projections."""
 
 from __future__ import annotations
 
@@ -9,7 +9,10 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
+import numpy as np
 
+from sotseq.fitting import TASK_MODELS
+from sotseq.identification import Stack
 from sotseq.kinematics import KinematicsSweep
 
 _AXES = {1: ("",), 2: ("x", "y"), 3: ("x", "y", "z")}
@@ -48,6 +51,74 @@ def plot_task_trajectories(
         ax.set_xlabel("t [s]")
     if title:
         fig.suptitle(title)
+    return _save(fig, path)
+
+
+def plot_identification(stack: Stack, path: str | os.PathLike[str], title: str = "") -> Path:
+    """Fits of the recognised tasks (observed vs model, paper Figs. 4–6) and the norm of the
+    projected motion after the constraints and after each selection (Fig. 7)."""
+    tasks = list(stack.tasks)
+    rows = max(1, (len(tasks) + 1) // 2) + 1
+    fig = plt.figure(figsize=(12, 2.6 * rows))
+    grid = fig.add_gridspec(rows, 2)
+    times = stack.times
+    sweep = stack.sweep
+    model = TASK_MODELS["exponential"]
+    for i, task in enumerate(tasks):
+        ax = fig.add_subplot(grid[i // 2, i % 2])
+        fit = task.fit
+        if sweep is not None and fit is not None and task.kind != "gaze":
+            observed = sweep.features[task.name]
+            predicted = model.predict(fit, times)
+            for d in range(min(observed.shape[1], 3)):
+                ax.plot(times, observed[:, d], ".", ms=1.5, color=f"C{d}", alpha=0.5)
+                ax.plot(times, predicted[:, d], "-", lw=1.2, color=f"C{d}")
+        elif sweep is not None and fit is not None:
+            ax.plot(times, sweep.features[task.name], ".", ms=1.5)
+        ax.set_title(
+            f"{task.priority}: {task.name}  λ={task.gain:.2f}/s  R²={task.r2:.4f}", fontsize=9
+        )
+        ax.grid(alpha=0.3)
+    ax = fig.add_subplot(grid[rows - 1, :])
+    labels = ["‖q̇‖", "constraints", *(f"− {t.name}" for t in tasks)]
+    for curve, label in zip(stack.projected_norms, labels, strict=False):
+        ax.plot(times, curve, label=label, lw=1.2)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("‖P q̇‖")
+    ax.set_title(
+        f"successive projections (remaining energy {stack.remaining_ratio[-1]:.2%}, "
+        f"unexplained {stack.unexplained:.2%}, confidence {stack.confidence:.2f})",
+        fontsize=9,
+    )
+    ax.legend(fontsize=7, ncol=4)
+    ax.grid(alpha=0.3)
+    if title:
+        fig.suptitle(title)
+    return _save(fig, path)
+
+
+def plot_projection_norms(
+    curves: dict[str, tuple[np.ndarray, np.ndarray]],
+    path: str | os.PathLike[str],
+    title: str = "",
+) -> Path:
+    """‖P q̇‖(t) of several motions after the same projection (paper Fig. 3).
+
+    ``curves`` maps a label to ``(times, norms)``.
+    """
+    fig, ax = plt.subplots(figsize=(8, 3.5))
+    for label, (times, norm) in curves.items():
+        ax.plot(times, norm, label=label)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("‖P q̇‖ [rad/s]")
+    ax.grid(alpha=0.3)
+    ax.legend()
+    if title:
+        ax.set_title(title)
+    return _save(fig, path)
+
+
+def _save(fig: plt.Figure, path: str | os.PathLike[str]) -> Path:
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

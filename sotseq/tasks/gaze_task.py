@@ -45,6 +45,20 @@ class GazeTask(FrameTask):
         angular = self.frame_jacobian(state, pin.LOCAL)[3:]
         return -rotation @ pin.skew(_AXIS) @ angular
 
+    def extras(self, state: KinematicState) -> dict[str, np.ndarray]:
+        """The gaze frame's origin ``(3,)``, rotation ``(3, 3)`` and LOCAL Jacobian ``(6, nv)``.
+
+        The error depends on the frame's position as well as its axis; with these, identification
+        evaluates the error and its Jacobian for any target over a whole motion at once
+        (:func:`batched_gaze_jacobian`).
+        """
+        placement = self.placement(state)
+        return {
+            "origin": np.array(placement.translation),
+            "rotation": np.array(placement.rotation),
+            "local_jacobian": self.frame_jacobian(state, pin.LOCAL),
+        }
+
     def target_in_frame(self, state: KinematicState, target: np.ndarray) -> np.ndarray:
         """c = Rᵀ(p* − o): ``(3,)`` [m]."""
         placement = self.placement(state)
@@ -67,3 +81,26 @@ class GazeTask(FrameTask):
                 (dc[2] * c[0] - c[2] * dc[0]) / c[0] ** 2,
             ]
         )
+
+
+def batched_gaze_jacobian(
+    target: np.ndarray, origins: np.ndarray, rotations: np.ndarray, local_jacobians: np.ndarray
+) -> np.ndarray:
+    """∂e/∂q ``(T, 2, nv)`` of the gaze error toward ``target`` ``(3,)`` over a motion.
+
+    ``origins`` ``(T, 3)``, ``rotations`` ``(T, 3, 3)``, ``local_jacobians`` ``(T, 6, nv)``:
+    the same formula as :meth:`GazeTask.jacobian`, vectorised over time.
+    """
+    c = np.einsum("tji,tj->ti", rotations, target - origins)
+    skew = np.zeros((len(c), 3, 3))
+    skew[:, 0, 1], skew[:, 0, 2] = -c[:, 2], c[:, 1]
+    skew[:, 1, 0], skew[:, 1, 2] = c[:, 2], -c[:, 0]
+    skew[:, 2, 0], skew[:, 2, 1] = -c[:, 1], c[:, 0]
+    dc = -local_jacobians[:, :3] + skew @ local_jacobians[:, 3:]
+    depth = np.maximum(c[:, 0], _MIN_DEPTH)[:, None]
+    clipped = (c[:, 0] <= _MIN_DEPTH)[:, None]
+    rows = []
+    for k in (1, 2):
+        quotient = (dc[:, k] * depth - c[:, k : k + 1] * dc[:, 0]) / depth**2
+        rows.append(np.where(clipped, dc[:, k] / _MIN_DEPTH, quotient))
+    return np.stack(rows, axis=1)

@@ -90,6 +90,10 @@ class Task(ABC):
     def feature_jacobian(self, state: KinematicState) -> np.ndarray:
         """∂s/∂q: ``(feature_dim, nv)``."""
 
+    def extras(self, state: KinematicState) -> dict[str, np.ndarray]:
+        """Further per-frame quantities identification needs to fit this task (none here)."""
+        return {}
+
     def error(self, state: KinematicState, target: np.ndarray) -> np.ndarray:
         """e = s(q) − s*: ``(dim,)``."""
         return self.feature(state) - target

@@ -1,0 +1,757 @@
+"""Task identification: the stack of tasks behind a motion (paper §III, the reverse step).
+
+Given q(t), :func:`identify_stack`
+
+1. estimates q̇ with a Savitzky–Golay filter on the manifold (:mod:`sotseq.velocity`);
+2. runs one kinematics sweep: every candidate's feature and Jacobian at every frame, stacked
+   into ``(T, m, nv)`` arrays that every later step reuses (:mod:`sotseq.kinematics`);
+3. puts the known contacts and the *held* features in the projector from the start. A feature
+   is held when it stays still although the joints that move it move: the displacement it
+   shows is a small fraction of the displacement its joints would give it without cancelling
+   (a CoM kept in place while the legs compensate an arm). Without these the projected motion
+   never vanishes;
+4. loops (§III-A): among the candidates that still show motion in the current null space,
+   selects the one whose feature trajectory the task model fits best, pushes it on the stack
+   and projects its Jacobian out, P ← P − (JP)⁺(JP) (eq. 4, batched over time);
+5. stops when the remaining motion is insignificant. Significance is measured on the projected
+   displacement D(t) = ∫₀ᵗ P q̇ dτ, compared with (a) the same quantity for synthetic noise of
+   the estimated level pushed through the same filter and projector (the noise floor) and
+   (b) a fraction of the motion before any selection. This is what tells a controlled left hand
+   from a left hand dragged along by the chest (§III-B): after projecting out the right hand,
+   only the controlled one leaves motion;
+6. reports each selected task's fitted parameters (target, gain) and the remaining-motion ratio
+   after every selection (the curve of Fig. 7).
+
+Fits are made on each candidate's *observed* feature trajectory, which for an achieved task of a
+strict-priority stack is exponential whatever its rank, rather than on its projected motion
+(which for a lower task mixes its own decay with the higher tasks'). The null-space projection
+decides which candidates are still needed, the fit decides which of them comes first.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from scipy.signal import savgol_filter
+
+from sotseq.candidates import CandidateLibrary, load_candidates
+from sotseq.errors import SotseqError, UnknownTaskError
+from sotseq.fitting import TASK_MODELS, GazeExponentialModel, TaskFit, TaskModel
+from sotseq.kinematics import KinematicsSweep, sweep_kinematics
+from sotseq.motion import Motion
+from sotseq.robots import RobotModel, load_robot
+from sotseq.tasks import FrameTask, GazeTask, RelativePositionTask
+from sotseq.tasks.gaze_task import batched_gaze_jacobian
+from sotseq.velocity import POLYORDER, VelocityEstimate, estimate_velocity
+
+logger = logging.getLogger(__name__)
+
+STACK_SCHEMA = "sotseq/stack/v1"
+GAZE_DEPTH = 2.0  # [m] a gaze target is a direction; its point is reported at this distance
+
+
+@dataclass(frozen=True)
+class IdentificationSettings:
+    """Thresholds of identification; all are relative (to the motion or to the noise floor).
+
+    Attributes:
+        window: velocity filter window [s].
+        noise_std: joint noise σ [rad], or None to estimate it from the data.
+        noise_factor: remaining motion must exceed this many times the noise floor.
+        relative_threshold: ... and this fraction of the motion before any selection.
+        held_ratio: a feature is held when its displacement is below this fraction of the
+            displacement its joints would give it.
+        model_tolerance: fit residual accepted beyond the noise, as a fraction of the
+            feature's motion (a task model is a model).
+        max_fit_chi: a candidate whose fit residual exceeds this many expected residuals
+            (noise and model tolerance) is not selected: the motion it leaves stays
+            unexplained.
+        min_fit_snr: a candidate whose (free) motion is below this many times its noise
+            cannot show whether the model fits, and is not selected on it.
+        min_fit_r2: nor is one whose model explains less of its trajectory than this.
+        noise_draws: synthetic noise sequences used to estimate the floor.
+        rcond: relative singular-value cut-off of the batched pseudo-inverses.
+        model: the task model used for fitting.
+        seed: seed of the noise-floor draws.
+    """
+
+    window: float = 0.1
+    noise_std: float | None = None
+    noise_factor: float = 3.0
+    relative_threshold: float = 0.02
+    held_ratio: float = 0.02
+    model_tolerance: float = 0.01
+    max_fit_chi: float = 5.0
+    min_fit_snr: float = 10.0
+    min_fit_r2: float = 0.9
+    noise_draws: int = 4
+    rcond: float = 1e-4
+    model: str = "exponential"
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class RecognisedTask:
+    """One task of a recognised stack.
+
+    Attributes:
+        name, kind, frame, other_frame: the candidate (frames None where not applicable).
+        priority: selection order, 0 first.
+        target: s* in the candidate's feature coordinates (a point [m] for gaze, at
+            :data:`GAZE_DEPTH` along ``target_direction``).
+        gain: λ [1/s].
+        model: the task model that fitted it.
+        residual_rms: fit residual [feature units]; r2: its coefficient of determination.
+        explained: share of the motion (energy of P q̇) its selection removed.
+        confidence: in [0, 1], from the fit quality.
+        alternatives: candidates equivalent to it under the constraints (same null space).
+        target_direction: for gaze, the unit direction of the target from the head.
+    """
+
+    name: str
+    kind: str
+    frame: str | None
+    other_frame: str | None
+    priority: int
+    target: np.ndarray
+    gain: float
+    model: str
+    residual_rms: float
+    r2: float
+    explained: float
+    confidence: float
+    alternatives: tuple[str, ...] = ()
+    target_direction: np.ndarray | None = None
+    fit: TaskFit | None = field(default=None, repr=False, compare=False)
+
+
+@dataclass(frozen=True)
+class HeldConstraint:
+    """A constraint put in the projector before selection: a contact or a held feature.
+
+    ``value`` is the feature's mean over the window; ``ratio`` the held test statistic
+    (observed / attainable displacement; nan for given contacts).
+    """
+
+    name: str
+    kind: str
+    reason: str  # "contact" | "held"
+    value: np.ndarray
+    ratio: float
+
+
+@dataclass(frozen=True)
+class Stack:
+    """The recognised stack of tasks of a motion (or of a window of it).
+
+    Attributes:
+        robot: the robot.
+        tasks: recognised tasks in selection order.
+        constraints: contacts and held features used from the start.
+        remaining_ratio: ``(len(tasks) + 1,)`` energy of P q̇ after the constraints and after
+            each selection, over the energy after the constraints (paper Fig. 7).
+        unexplained: significance of the motion left at the end, as a fraction of that before
+            any selection (projected displacement; 0 when everything is explained).
+        confidence: in [0, 1]: 1 − unexplained, times the weakest task's confidence.
+        noise_std: joint noise σ [rad] used.
+        t_start, t_end: the window [s].
+        projected_norms: ``(len(tasks) + 2, T)`` ‖P q̇‖(t) before any projection, after the
+            constraints and after each selection (paper Figs. 3 and 7).
+        times: ``(T,)`` [s].
+        velocity: the velocity estimate (not serialised).
+        sweep: the kinematics sweep (not serialised).
+    """
+
+    robot: str
+    tasks: tuple[RecognisedTask, ...]
+    constraints: tuple[HeldConstraint, ...]
+    remaining_ratio: np.ndarray
+    unexplained: float
+    confidence: float
+    noise_std: float
+    t_start: float
+    t_end: float
+    projected_norms: np.ndarray = field(repr=False)
+    times: np.ndarray = field(repr=False)
+    velocity: VelocityEstimate | None = field(default=None, repr=False, compare=False)
+    sweep: KinematicsSweep | None = field(default=None, repr=False, compare=False)
+
+    @property
+    def names(self) -> list[str]:
+        return [t.name for t in self.tasks]
+
+    def task(self, name: str) -> RecognisedTask:
+        for recognised in self.tasks:
+            if recognised.name == name:
+                return recognised
+        raise UnknownTaskError(name, self.names)
+
+
+@dataclass
+class IdentificationContext:
+    """The per-motion arrays identification works on (one sweep, reused by every window).
+
+    ``features[name]`` ``(T, f)``, ``jacobians[name]`` ``(T, f, nv)`` of the smoothed motion;
+    ``velocity`` the estimate; ``noise`` ``(draws, T, nv)`` filtered synthetic velocity noise.
+    """
+
+    robot: RobotModel
+    library: CandidateLibrary
+    motion: Motion
+    velocity: VelocityEstimate
+    sweep: KinematicsSweep
+    noise: np.ndarray
+    settings: IdentificationSettings
+
+    @property
+    def dt(self) -> float:
+        return self.motion.dt
+
+
+def _noise_velocities(
+    robot: RobotModel, velocity: VelocityEstimate, n_frames: int, settings: IdentificationSettings
+) -> np.ndarray:
+    """Synthetic joint noise of the estimated σ through the same derivative filter."""
+    draws = max(settings.noise_draws, 1)
+    noise = np.zeros((draws, n_frames, robot.nv))
+    if velocity.noise_std <= 0:
+        return noise
+    rng = np.random.default_rng(settings.seed)
+    white = rng.normal(0.0, velocity.noise_std, (draws, n_frames, robot.nv - robot.root_nv))
+    if velocity.window:
+        filtered = savgol_filter(
+            white, velocity.window, POLYORDER, deriv=1, delta=1.0, axis=1, mode="interp"
+        )
+    else:
+        filtered = np.gradient(white, axis=1)
+    noise[:, :, robot.root_nv :] = filtered
+    return noise  # per sample; divide by dt for [rad/s]
+
+
+def prepare_identification(
+    motion: Motion,
+    candidates: CandidateLibrary | None = None,
+    settings: IdentificationSettings | None = None,
+) -> IdentificationContext:
+    """Velocity estimate and kinematics sweep of a motion, done once for any number of windows."""
+    settings = settings or IdentificationSettings()
+    if settings.model not in TASK_MODELS:
+        raise SotseqError(f"unknown task model {settings.model!r}; known: {sorted(TASK_MODELS)}")
+    robot = load_robot(motion.robot)
+    library = candidates if candidates is not None else load_candidates(robot)
+    velocity = estimate_velocity(robot, motion, settings.window, settings.noise_std)
+    sweep = sweep_kinematics(robot, motion, library, q=velocity.q)
+    noise = _noise_velocities(robot, velocity, motion.n_frames, settings) / motion.dt
+    return IdentificationContext(robot, library, motion, velocity, sweep, noise, settings)
+
+
+def _projector_update(projector: np.ndarray, jacobian: np.ndarray, rcond: float) -> np.ndarray:
+    """P − (JP)⁺(JP), batched over time: ``(T, nv, nv)``.
+
+    With A = JP (few rows), (A)⁺A = Aᵀ(AAᵀ)⁺A; the small Gram matrix AAᵀ is inverted through
+    its eigen-decomposition, dropping eigenvalues below rcond² times the largest (the same
+    cut as singular values below rcond times the largest).
+    """
+    projected = jacobian @ projector
+    gram = projected @ np.swapaxes(projected, -1, -2)
+    values, vectors = np.linalg.eigh(gram)
+    cut = (rcond**2) * np.max(values, axis=-1, keepdims=True)
+    inverse = np.where(
+        values > np.maximum(cut, 1e-300), 1.0 / np.where(values > 0, values, 1.0), 0.0
+    )
+    gram_pinv = (vectors * inverse[..., None, :]) @ np.swapaxes(vectors, -1, -2)
+    return projector - np.swapaxes(projected, -1, -2) @ gram_pinv @ projected
+
+
+def _displacement(velocity: np.ndarray, dt: float) -> np.ndarray:
+    """∫₀ᵗ v dτ with the trapezoidal rule: ``(..., T, n)`` → same shape."""
+    steps = 0.5 * (velocity[..., 1:, :] + velocity[..., :-1, :]) * dt
+    zero = np.zeros_like(velocity[..., :1, :])
+    return np.concatenate([zero, np.cumsum(steps, axis=-2)], axis=-2)
+
+
+def _significance(velocity: np.ndarray, dt: float) -> np.ndarray:
+    """RMS over time of ‖∫ v‖: ``(..., T, n)`` → ``(...)``."""
+    displacement = _displacement(velocity, dt)
+    return np.sqrt(np.mean(np.sum(displacement * displacement, axis=-1), axis=-1))
+
+
+def _gaze_chart(values: np.ndarray) -> np.ndarray:
+    """Tan-angles (d·e₁, d·e₂)/(d·e₀) of unit directions ``(T, 3)`` about the final one."""
+    e0 = values[-1] / np.linalg.norm(values[-1])
+    helper = np.array([0.0, 0.0, 1.0]) if abs(e0[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
+    e1 = np.cross(helper, e0)
+    e1 /= np.linalg.norm(e1)
+    local = values @ np.vstack([e0, e1, np.cross(e0, e1)]).T
+    return local[:, 1:] / local[:, :1]
+
+
+def _free_directions(remaining: np.ndarray, original: np.ndarray, keep: float) -> np.ndarray:
+    """Orthonormal task-space directions ``(f, k)`` a candidate still moves the robot along.
+
+    ``remaining`` and ``original`` are its Jacobians projected by the current and by the
+    constraints-only projector ``(T, f, nv)``; a direction is kept when its mobility
+    Σₜ ‖uᵀJP‖² is at least ``keep`` times what it was under the constraints alone (after
+    com_xy is selected, the com keeps only z).
+    """
+    values, vectors = np.linalg.eigh(np.einsum("tfv,tgv->fg", remaining, remaining))
+    gram0 = np.einsum("tfv,tgv->fg", original, original)
+    before = np.einsum("fk,fg,gk->k", vectors, gram0, vectors, optimize=True)
+    return vectors[:, values > keep * np.maximum(before, 1e-300)]
+
+
+class _Selection:
+    """State of the selection loop over one window ``[start, stop)`` of a context."""
+
+    def __init__(self, context: IdentificationContext, start: int, stop: int) -> None:
+        self.context = context
+        self.window = slice(start, stop)
+        self.dt = context.dt
+        self.qdot = context.velocity.qdot[self.window]
+        self.noise = context.noise[:, self.window]
+        self.times = context.sweep.times[self.window]
+        self.settings = context.settings
+        self.model: TaskModel = TASK_MODELS[self.settings.model]
+        self._fits: dict[tuple[str, int], TaskFit] = {}
+        self._grams: dict[str, np.ndarray] = {}
+
+    def jacobian(self, name: str) -> np.ndarray:
+        return self.context.sweep.jacobians[name][self.window]
+
+    def feature(self, name: str) -> np.ndarray:
+        return self.context.sweep.features[name][self.window]
+
+    def fit(self, name: str, directions: np.ndarray | None = None) -> TaskFit:
+        """The task model fitted to the candidate's observed trajectory.
+
+        With ``directions`` ``(f, k)``, only the trajectory's components along them are fitted:
+        the part of the candidate not yet explained by the selected tasks.
+        """
+        task = self.context.library[name]
+        partial = directions is not None and directions.shape[1] < task.feature_dim
+        key = (name, directions.shape[1] if partial and directions is not None else -1)
+        if partial and directions is not None:
+            if isinstance(task, GazeTask):
+                key = (name, -1)  # the image-plane model has no partial form
+            else:
+                return self.model.fit(self.times, self.feature(name) @ directions)
+        if key not in self._fits:
+            values = self.feature(name)
+            if isinstance(task, GazeTask):
+                first = self.model.fit(self.times, _gaze_chart(values))
+                extras = self.context.sweep.extras[name]
+                fit = GazeExponentialModel().fit(
+                    self.times,
+                    extras["origin"][self.window],
+                    extras["rotation"][self.window],
+                    first.gain,
+                )
+            else:
+                fit = self.model.fit(self.times, values)
+            self._fits[key] = fit
+        return self._fits[key]
+
+    def control_jacobian(self, name: str) -> np.ndarray:
+        """The Jacobian projected out once ``name`` is selected: its error's at the fitted
+        target (differs from the feature's only for gaze, whose error depends on the target)."""
+        task = self.context.library[name]
+        if not isinstance(task, GazeTask):
+            return self.jacobian(name)
+        extras = self.context.sweep.extras[name]
+        return batched_gaze_jacobian(
+            self.fit(name).target,
+            extras["origin"][self.window],
+            extras["rotation"][self.window],
+            extras["local_jacobian"][self.window],
+        )
+
+    def feature_noise(self, name: str, directions: np.ndarray | None = None) -> float:
+        """RMS noise [feature units] the smoothed joint noise leaves on a feature coordinate."""
+        if name not in self._grams:
+            jacobian = self.jacobian(name)
+            self._grams[name] = np.einsum("tfv,tgv->fg", jacobian, jacobian) / len(jacobian)
+        gram = self._grams[name]
+        if directions is not None and not isinstance(self.context.library[name], GazeTask):
+            gram = directions.T @ gram @ directions
+        sigma = self.context.velocity.position_noise_std
+        return float(sigma * np.sqrt(np.trace(gram) / len(gram)))
+
+    def chi(self, fit: TaskFit, noise: float) -> float:
+        """Fit residual over the residual expected from noise and the model tolerance."""
+        expected = np.hypot(noise, self.settings.model_tolerance * fit.amplitude_rms)
+        return float(fit.residual_rms / expected) if expected > 0 else float("inf")
+
+    def held(self, name: str) -> tuple[bool, float]:
+        """Whether the feature is held: still although the joints that move it move.
+
+        Still: its displacement is within the noise (``noise_factor`` times the noise it
+        would show), or below ``held_ratio`` of Σⱼ |Jᵢⱼ| |Δqⱼ| — the displacement its joints
+        would give it if their effects did not cancel — which must itself stand out of the
+        noise. Returns (held, observed / attainable displacement).
+        """
+        jacobian = self.jacobian(name)
+        feature = self.feature(name)
+        displacement = self.context.velocity.displacement[self.window]
+        attainable = np.einsum(
+            "tfv,tv->tf", np.abs(jacobian), np.abs(displacement - displacement[0])
+        )
+        observed = feature - feature[0]
+        reach = float(np.sqrt(np.mean(np.sum(attainable * attainable, axis=-1))))
+        shown = float(np.sqrt(np.mean(np.sum(observed * observed, axis=-1))))
+        floor = self.settings.noise_factor * self.feature_noise(name) * np.sqrt(feature.shape[1])
+        if reach <= 0 or reach <= 3.0 * floor:
+            return False, float("nan")
+        ratio = shown / reach
+        return shown <= floor or ratio < self.settings.held_ratio, ratio
+
+
+def _stack_json_task(task: RecognisedTask) -> dict[str, Any]:
+    document: dict[str, Any] = {
+        "name": task.name,
+        "kind": task.kind,
+        "frame": task.frame,
+        "priority": task.priority,
+        "target": [float(x) for x in task.target],
+        "gain": float(task.gain),
+        "model": task.model,
+        "residual_rms": float(task.residual_rms),
+        "r2": float(task.r2),
+        "explained": float(task.explained),
+        "confidence": float(task.confidence),
+        "alternatives": list(task.alternatives),
+    }
+    if task.other_frame is not None:
+        document["other_frame"] = task.other_frame
+    if task.target_direction is not None:
+        document["target_direction"] = [float(x) for x in task.target_direction]
+    return document
+
+
+def stack_to_json(stack: Stack) -> dict[str, Any]:
+    """The Stack as JSON (``schema: sotseq/stack/v1``)."""
+    return {
+        "schema": STACK_SCHEMA,
+        "robot": stack.robot,
+        "t_start": stack.t_start,
+        "t_end": stack.t_end,
+        "tasks": [_stack_json_task(t) for t in stack.tasks],
+        "constraints": [
+            {
+                "name": c.name,
+                "kind": c.kind,
+                "reason": c.reason,
+                "value": [float(x) for x in c.value],
+            }
+            for c in stack.constraints
+        ],
+        "remaining_ratio": [float(x) for x in stack.remaining_ratio],
+        "unexplained": float(stack.unexplained),
+        "confidence": float(stack.confidence),
+        "noise_std": float(stack.noise_std),
+    }
+
+
+def _energy(velocity: np.ndarray, dt: float) -> float:
+    return float(np.sum(velocity * velocity) * dt)
+
+
+def _projected_out(inner: np.ndarray, projector: np.ndarray) -> bool:
+    """Whether ``inner`` P is negligible next to ``inner`` (its rows are explained by P's past)."""
+    num = np.linalg.norm(inner @ projector, axis=(-2, -1))
+    den = np.linalg.norm(inner, axis=(-2, -1))
+    mask = den > 1e-12
+    return bool(mask.any() and np.mean(num[mask] / den[mask]) < 1e-3)
+
+
+def _per_candidate_significance(
+    velocities: np.ndarray, offsets: np.ndarray, dt: float
+) -> np.ndarray:
+    """RMS over time of ‖∫ v‖ per candidate block of rows: ``(..., T, Σf)`` → ``(..., n)``."""
+    displacement = _displacement(velocities, dt)
+    squared = np.add.reduceat(displacement * displacement, offsets[:-1], axis=-1)
+    return np.sqrt(np.mean(squared, axis=-2))
+
+
+@dataclass
+class _Candidate:
+    """What one round of the loop measured for one candidate."""
+
+    name: str
+    shown: float
+    fit: TaskFit
+    chi: float
+    snr: float
+
+
+def _recognised(
+    selection: _Selection,
+    name: str,
+    priority: int,
+    explained: float,
+    alternatives: tuple[str, ...],
+) -> RecognisedTask:
+    task = selection.context.library[name]
+    fit = selection.fit(name)
+    chi = selection.chi(fit, selection.feature_noise(name))
+    direction = None
+    if isinstance(task, GazeTask):
+        origin = selection.context.sweep.extras[name]["origin"][selection.window.stop - 1]
+        direction = (fit.target - origin) / np.linalg.norm(fit.target - origin)
+    return RecognisedTask(
+        name=name,
+        kind=task.kind,
+        frame=task.frame if isinstance(task, FrameTask) else None,
+        other_frame=task.other_frame if isinstance(task, RelativePositionTask) else None,
+        priority=priority,
+        target=np.array(fit.target),
+        gain=fit.gain,
+        model=fit.model,
+        residual_rms=fit.residual_rms,
+        r2=fit.r2,
+        explained=explained,
+        confidence=float(np.clip(1.5 - 0.5 * chi, 0.0, 1.0) * np.clip(fit.r2, 0.0, 1.0)),
+        alternatives=alternatives,
+        target_direction=direction,
+        fit=fit,
+    )
+
+
+def _constraint_projector(
+    selection: _Selection, contacts: Sequence[str], constraints: Sequence[str]
+) -> tuple[list[HeldConstraint], np.ndarray]:
+    """The contacts, given constraints and detected held features, and the projector
+    ``(T, nv, nv)`` onto the null space of all of them (step 3 of the module doc)."""
+    library, settings = selection.context.library, selection.settings
+    n_frames, nv = selection.qdot.shape
+    fixed = list(dict.fromkeys([*contacts, *constraints]))
+    held: list[HeldConstraint] = [
+        HeldConstraint(
+            name,
+            library[name].kind,
+            "contact" if name in contacts else "given",
+            selection.feature(name).mean(axis=0),
+            float("nan"),
+        )
+        for name in fixed
+    ]
+    for task in library:
+        if task.name not in fixed:
+            is_held, ratio = selection.held(task.name)
+            if is_held:
+                value = selection.feature(task.name).mean(axis=0)
+                held.append(HeldConstraint(task.name, task.kind, "held", value, ratio))
+    projector = np.broadcast_to(np.eye(nv), (n_frames, nv, nv)).copy()
+    if held:
+        stacked = np.concatenate([selection.jacobian(c.name) for c in held], axis=1)
+        projector = _projector_update(projector, stacked, settings.rcond)
+    return held, projector
+
+
+def identify_window(
+    context: IdentificationContext,
+    start: int = 0,
+    stop: int | None = None,
+    contacts: Sequence[str] = (),
+    constraints: Sequence[str] = (),
+) -> Stack:
+    """Identify the stack of tasks on frames ``[start, stop)`` of a prepared context.
+
+    Args:
+        context: from :func:`prepare_identification`.
+        start, stop: the frame window.
+        contacts: candidate names known to be held contacts (put in the projector first).
+        constraints: other candidate names to hold; held features are detected as well.
+    """
+    stop = context.motion.n_frames if stop is None else stop
+    if not 0 <= start < stop <= context.motion.n_frames or stop - start < 2:
+        raise SotseqError(f"window [{start}, {stop}) is not inside the motion's frames")
+    library, settings = context.library, context.settings
+    for name in (*contacts, *constraints):
+        library[name]
+    selection = _Selection(context, start, stop)
+    dt, qdot = selection.dt, selection.qdot
+    noise = np.moveaxis(selection.noise, 0, -1)  # (T, nv, draws)
+    n_frames, nv = qdot.shape
+
+    held, projector = _constraint_projector(selection, contacts, constraints)
+    constrained = projector
+
+    taken = {c.name for c in held}
+    names = [t.name for t in library if t.name not in taken]
+    blocks = [selection.jacobian(n) for n in names]
+    offsets = np.cumsum([0, *(b.shape[1] for b in blocks)])
+    everything = np.concatenate(blocks, axis=1) if blocks else np.zeros((n_frames, 0, nv))
+
+    def project(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return (p @ qdot[..., None])[..., 0], p @ noise
+
+    def measure(r: np.ndarray, r_noise: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Significance of each candidate's feature motion in the null space, and its floor."""
+        shown = (everything @ r[..., None])[..., 0]
+        shown_noise = np.moveaxis(everything @ r_noise, -1, 0)
+        significance = _per_candidate_significance(shown, offsets, dt)
+        floor = np.max(_per_candidate_significance(shown_noise, offsets, dt), axis=0)
+        return significance, floor
+
+    remaining, remaining_noise = project(projector)
+    norms = [np.linalg.norm(qdot, axis=1), np.linalg.norm(remaining, axis=1)]
+    energy0 = _energy(remaining, dt)
+    significance0 = float(_significance(remaining[None], dt)[0])
+    floor0 = float(np.max(_significance(np.moveaxis(remaining_noise, -1, 0), dt)))
+    moving = significance0 > settings.noise_factor * floor0 and significance0 > 1e-9
+    baseline, _ = measure(remaining, remaining_noise)
+    ratios = [1.0]
+    selected: list[str] = []
+    explained: dict[str, float] = {}
+    alternatives: dict[str, tuple[str, ...]] = {}
+    significance = significance0
+    while moving and len(taken) < len(library):
+        floor = float(np.max(_significance(np.moveaxis(remaining_noise, -1, 0), dt)))
+        if significance <= max(
+            settings.noise_factor * floor, settings.relative_threshold * significance0
+        ):
+            break
+        shown_significance, shown_floor = measure(remaining, remaining_noise)
+        round_: list[_Candidate] = []
+        for i, name in enumerate(names):
+            if name in taken:
+                continue
+            if shown_significance[i] <= settings.noise_factor * shown_floor[i]:
+                continue
+            if shown_significance[i] <= settings.relative_threshold * baseline[i]:
+                continue
+            block = slice(offsets[i], offsets[i + 1])
+            jacobian = everything[:, block]
+            directions = _free_directions(jacobian @ projector, jacobian @ constrained, 0.1)
+            if directions.shape[1] == 0:
+                continue
+            fit = selection.fit(name, directions)
+            noise_level = selection.feature_noise(name, directions)
+            chi = selection.chi(fit, noise_level)
+            snr = fit.amplitude_rms / max(noise_level, 1e-300)
+            logger.debug(
+                "candidate %s: shown %.3g (noise %.3g), %d free directions, r2 %.5f chi %.3g"
+                " snr %.3g", name, shown_significance[i], shown_floor[i], directions.shape[1],
+                fit.r2, chi, snr,
+            )  # fmt: skip
+            round_.append(_Candidate(name, float(shown_significance[i]), fit, chi, snr))
+        acceptable = [
+            c
+            for c in round_
+            if c.fit.r2 >= settings.min_fit_r2
+            and c.chi <= settings.max_fit_chi
+            and c.snr >= settings.min_fit_snr
+        ]
+        if not acceptable:
+            break
+        chosen = min(acceptable, key=lambda c: c.chi).name
+        control = selection.control_jacobian(chosen)
+        updated = _projector_update(projector, control, settings.rcond)
+        # candidates with the same null space under the constraints are one task
+        after, after_floor = measure(*project(updated))
+        vanished = {
+            names[i]
+            for i in range(len(names))
+            if after[i] <= settings.noise_factor * after_floor[i]
+        }
+        equivalent = tuple(
+            c.name
+            for c in round_
+            if c.name != chosen
+            and c.name in vanished
+            and _projected_out(selection.jacobian(c.name) @ projector, updated)
+            and _projected_out(
+                control @ projector,
+                _projector_update(projector, selection.jacobian(c.name), settings.rcond),
+            )
+        )
+        # a choice that contains an earlier one (com after com_xy) replaces it
+        alone = _projector_update(constrained, control, settings.rcond)
+        for earlier in selected:
+            if _projected_out(selection.control_jacobian(earlier) @ constrained, alone):
+                selected[selected.index(earlier)] = chosen
+                explained[chosen] = explained.pop(earlier)
+                alternatives[chosen] = (*alternatives.pop(earlier), earlier)
+                break
+        else:
+            selected.append(chosen)
+            explained[chosen] = 0.0
+            alternatives[chosen] = ()
+        alternatives[chosen] = (*alternatives[chosen], *equivalent)
+        projector = updated
+        new_remaining, remaining_noise = project(projector)
+        if energy0 > 0:
+            explained[chosen] += (_energy(remaining, dt) - _energy(new_remaining, dt)) / energy0
+        remaining = new_remaining
+        significance = float(_significance(remaining[None], dt)[0])
+        norms.append(np.linalg.norm(remaining, axis=1))
+        ratios.append(_energy(remaining, dt) / energy0 if energy0 > 0 else 0.0)
+        taken.add(chosen)
+        taken.update(equivalent)
+
+    recognised = [
+        _recognised(selection, name, i, explained[name], alternatives[name])
+        for i, name in enumerate(selected)
+    ]
+    unexplained = float(significance / significance0) if moving else 0.0
+    weakest = min((t.confidence for t in recognised), default=1.0)
+    return Stack(
+        robot=context.robot.source,
+        tasks=tuple(recognised),
+        constraints=tuple(held),
+        remaining_ratio=np.array(ratios),
+        unexplained=unexplained,
+        confidence=float(np.clip(1.0 - unexplained, 0.0, 1.0) * weakest),
+        noise_std=context.velocity.noise_std,
+        t_start=float(selection.times[0]),
+        t_end=float(selection.times[-1]),
+        projected_norms=np.array(norms),
+        times=selection.times,
+        velocity=context.velocity,
+        sweep=context.sweep,
+    )
+
+
+def identify_stack(
+    motion: Motion,
+    candidates: CandidateLibrary | None = None,
+    contacts: Sequence[str] | None = None,
+    constraints: Sequence[str] = (),
+    settings: IdentificationSettings | None = None,
+) -> Stack:
+    """Recognise the stack of tasks that produced ``motion`` (see the module doc).
+
+    Args:
+        motion: the observed motion.
+        candidates: the candidate library (the robot's default if None).
+        contacts: candidate names held as contacts; ``motion.contacts`` if None.
+        constraints: further candidate names to hold from the start.
+        settings: thresholds and filter settings.
+    """
+    context = prepare_identification(motion, candidates, settings)
+    chosen = motion.contacts if contacts is None else tuple(contacts)
+    return identify_window(context, contacts=chosen, constraints=constraints)
+
+
+def projected_motion_norms(
+    context: IdentificationContext, tasks: Sequence[str], contacts: Sequence[str] = ()
+) -> np.ndarray:
+    """‖P q̇‖(t) ``(len(tasks) + 1, T)`` after the constraints (contacts and held features, as
+    identification puts them first), then after each named task in turn.
+
+    The curve of the paper's Fig. 3 (right hand projected out of a "task" and a "no task"
+    motion) for any choice of tasks, with no selection involved.
+    """
+    context.library.check([*contacts, *tasks])
+    selection = _Selection(context, 0, context.motion.n_frames)
+    _, projector = _constraint_projector(selection, contacts, ())
+    norms = [np.linalg.norm((projector @ selection.qdot[..., None])[..., 0], axis=1)]
+    for name in tasks:
+        jacobian = selection.jacobian(name)
+        projector = _projector_update(projector, jacobian, context.settings.rcond)
+        norms.append(np.linalg.norm((projector @ selection.qdot[..., None])[..., 0], axis=1))
+    return np.array(norms)
