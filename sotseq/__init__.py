@@ -1,15 +1,17 @@
 """sotseq: recognise which stack of tasks moved a humanoid robot, and sequences of them.
 
-The forward half (robots, tasks, the stack-of-tasks controller, scenarios, motion files) is
-here; see README.md for the commands and DESIGN notes for the method (Hak, Mansard, Stasse,
-Humanoids 2010).
+Forward: robots, tasks, the stack-of-tasks controller, scenarios, motion files. Reverse:
+:func:`identify_stack` (paper §III) and :func:`replay_stack`. See README.md for the commands;
+the method is Hak, Mansard, Stasse, Humanoids 2010.
 """
 
 from sotseq.candidates import CandidateLibrary, load_candidates
 from sotseq.controller import Simulation, StackEntry, StackOfTasksController, StackPhase
 from sotseq.errors import SotseqError
+from sotseq.identification import IdentificationSettings, Stack, identify_stack, stack_to_json
 from sotseq.motion import Motion, make_motion
 from sotseq.motion_io import read_motion, write_motion
+from sotseq.replay import replay_stack
 from sotseq.robots import RobotModel, known_robots, load_robot
 from sotseq.scenarios import SCENARIOS, generate
 
@@ -18,18 +20,23 @@ __version__ = "0.1.0"
 __all__ = [
     "SCENARIOS",
     "CandidateLibrary",
+    "IdentificationSettings",
     "Motion",
     "RobotModel",
     "Simulation",
     "SotseqError",
+    "Stack",
     "StackEntry",
     "StackOfTasksController",
     "StackPhase",
     "generate",
+    "identify_stack",
     "known_robots",
     "load_candidates",
     "load_robot",
     "make_motion",
     "read_motion",
+    "replay_stack",
+    "stack_to_json",
     "write_motion",
 ]

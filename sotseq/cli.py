@@ -191,11 +191,11 @@ def _cmd_projection(args: argparse.Namespace) -> int:
         motion = read_motion(path, robot=args.robot)
         context = prepare_identification(motion, settings=_settings(args))
         contacts = _names(args.contacts)
-        norms = projected_motion_norms(
+        times, norms = projected_motion_norms(
             context, names, motion.contacts if contacts is None else contacts
         )
-        curves[Path(path).stem] = (motion.times, norms[-1])
-        energy = float(np.sum(norms[-1] ** 2) * motion.dt)
+        curves[Path(path).stem] = (times, norms[-1])
+        energy = float(np.sum(norms[-1] ** 2) * (times[1] - times[0]))
         console.print(f"{path}: ∫‖P q̇‖² dt = {energy:.4g}", highlight=False)
     out = plot_projection_norms(curves, args.output, title=f"projected out: {', '.join(names)}")
     console.print(f"wrote {out}", highlight=False)

@@ -125,6 +125,30 @@ class ExponentialDecayModel:
         residual = y - a - np.outer(e, b)
         return float(np.sum(residual * residual)), np.vstack([a, b])
 
+    @staticmethod
+    def _grid_costs(t: np.ndarray, y: np.ndarray, gains: np.ndarray) -> np.ndarray:
+        """The cost of :meth:`_cost` for every gain of a grid at once: ``(G,)``."""
+        e = np.exp(-np.outer(gains, t))  # (G, T)
+        n = float(len(t))
+        se, see = e.sum(axis=1), np.einsum("gt,gt->g", e, e)
+        sy, sey = y.sum(axis=0), e @ y  # (d,), (G, d)
+        det = n * see - se * se
+        safe = np.where(det > 1e-12 * n * np.maximum(see, 1e-300), det, np.inf)
+        a = (see[:, None] * sy - se[:, None] * sey) / safe[:, None]
+        b = (n * sey - se[:, None] * sy) / safe[:, None]
+        # Σ (y − a − b e)² expanded, so no (G, T, d) array is formed
+        yy = float(np.sum(y * y))
+        cost = (
+            yy
+            + n * np.sum(a * a, axis=1)
+            + see * np.sum(b * b, axis=1)
+            - 2 * np.sum(a * sy, axis=1)
+            - 2 * np.sum(b * sey, axis=1)
+            + 2 * se * np.sum(a * b, axis=1)
+        )
+        constant = float(np.sum((y - y.mean(axis=0)) ** 2))
+        return np.where(np.isfinite(safe), np.maximum(cost, 0.0), constant)
+
     def first_guess(self, t: np.ndarray, y: np.ndarray) -> float | None:
         """λ from the paper's three-point closed form on the dimension that moves most."""
         d = int(np.argmax(np.ptp(y, axis=0)))
@@ -150,7 +174,7 @@ class ExponentialDecayModel:
         guess = self.first_guess(t, y)
         if guess is not None and low < guess < high:
             grid.append(guess)
-        costs = [self._cost(t, y, g)[0] for g in grid]
+        costs = self._grid_costs(t, y, np.array(grid))
         best = int(np.argmin(costs))
         log_grid = np.log(np.sort(grid))
         centre = np.log(grid[best])
@@ -159,10 +183,10 @@ class ExponentialDecayModel:
         bracket = (below[-1] if below.size else centre, above[0] if above.size else centre)
         if bracket[0] < bracket[1]:
             result = minimize_scalar(
-                lambda s: self._cost(t, y, float(np.exp(s)))[0],
+                lambda s: float(self._grid_costs(t, y, np.exp(np.array([s])))[0]),
                 bounds=bracket,
                 method="bounded",
-                options={"xatol": 1e-5, "maxiter": 60},
+                options={"xatol": 1e-4, "maxiter": 40},
             )
             gain = float(np.exp(result.x)) if result.fun <= costs[best] else grid[best]
         else:

@@ -39,7 +39,7 @@ import numpy as np
 from scipy.signal import savgol_filter
 
 from sotseq.candidates import CandidateLibrary, load_candidates
-from sotseq.errors import SotseqError, UnknownTaskError
+from sotseq.errors import MotionError, SotseqError, UnknownTaskError
 from sotseq.fitting import TASK_MODELS, GazeExponentialModel, TaskFit, TaskModel
 from sotseq.kinematics import KinematicsSweep, sweep_kinematics
 from sotseq.motion import Motion
@@ -51,7 +51,7 @@ from sotseq.velocity import POLYORDER, VelocityEstimate, estimate_velocity
 logger = logging.getLogger(__name__)
 
 STACK_SCHEMA = "sotseq/stack/v1"
-GAZE_DEPTH = 2.0  # [m] a gaze target is a direction; its point is reported at this distance
+MIN_FRAMES = 10  # fewer frames cannot show a decay, whatever the filter
 
 
 @dataclass(frozen=True)
@@ -74,6 +74,8 @@ class IdentificationSettings:
             cannot show whether the model fits, and is not selected on it.
         min_fit_r2: nor is one whose model explains less of its trajectory than this.
         noise_draws: synthetic noise sequences used to estimate the floor.
+        decimate: run the projections on every k-th frame, k = filter window / 5 (the
+            filtered velocity has nothing faster); fits always use every frame.
         rcond: relative singular-value cut-off of the batched pseudo-inverses.
         model: the task model used for fitting.
         seed: seed of the noise-floor draws.
@@ -89,6 +91,7 @@ class IdentificationSettings:
     min_fit_snr: float = 10.0
     min_fit_r2: float = 0.9
     noise_draws: int = 4
+    decimate: bool = True
     rcond: float = 1e-4
     model: str = "exponential"
     seed: int = 0
@@ -101,8 +104,8 @@ class RecognisedTask:
     Attributes:
         name, kind, frame, other_frame: the candidate (frames None where not applicable).
         priority: selection order, 0 first.
-        target: s* in the candidate's feature coordinates (a point [m] for gaze, at
-            :data:`GAZE_DEPTH` along ``target_direction``).
+        target: s* in the candidate's feature coordinates (for gaze the fitted point [m]
+            whose depth along ``target_direction`` only the head's translation reveals).
         gain: λ [1/s].
         model: the task model that fitted it.
         residual_rms: fit residual [feature units]; r2: its coefficient of determination.
@@ -159,9 +162,10 @@ class Stack:
         confidence: in [0, 1]: 1 − unexplained, times the weakest task's confidence.
         noise_std: joint noise σ [rad] used.
         t_start, t_end: the window [s].
-        projected_norms: ``(len(tasks) + 2, T)`` ‖P q̇‖(t) before any projection, after the
-            constraints and after each selection (paper Figs. 3 and 7).
-        times: ``(T,)`` [s].
+        projected_norms: ``(len(tasks) + 2, T')`` ‖P q̇‖(t) before any projection, after the
+            constraints and after each selection (paper Figs. 3 and 7), at ``projection_times``.
+        times: ``(T,)`` [s] of the window's frames.
+        projection_times: ``(T',)`` [s], the frames the projections run on.
         velocity: the velocity estimate (not serialised).
         sweep: the kinematics sweep (not serialised).
     """
@@ -177,6 +181,7 @@ class Stack:
     t_end: float
     projected_norms: np.ndarray = field(repr=False)
     times: np.ndarray = field(repr=False)
+    projection_times: np.ndarray = field(repr=False)
     velocity: VelocityEstimate | None = field(default=None, repr=False, compare=False)
     sweep: KinematicsSweep | None = field(default=None, repr=False, compare=False)
 
@@ -290,17 +295,22 @@ def _gaze_chart(values: np.ndarray) -> np.ndarray:
     return local[:, 1:] / local[:, :1]
 
 
-def _free_directions(remaining: np.ndarray, original: np.ndarray, keep: float) -> np.ndarray:
+def _gram(rows: np.ndarray) -> np.ndarray:
+    """Σₜ AₜAₜᵀ ``(f, f)`` of stacked matrices ``(T, f, n)``, as one BLAS product."""
+    flat = np.swapaxes(rows, 0, 1).reshape(rows.shape[1], -1)
+    return flat @ flat.T
+
+
+def _free_directions(remaining: np.ndarray, gram0: np.ndarray, keep: float) -> np.ndarray:
     """Orthonormal task-space directions ``(f, k)`` a candidate still moves the robot along.
 
-    ``remaining`` and ``original`` are its Jacobians projected by the current and by the
-    constraints-only projector ``(T, f, nv)``; a direction is kept when its mobility
-    Σₜ ‖uᵀJP‖² is at least ``keep`` times what it was under the constraints alone (after
-    com_xy is selected, the com keeps only z).
+    ``remaining`` is its Jacobian projected by the current projector ``(T, f, nv)`` and
+    ``gram0`` the Gram matrix Σₜ (JP_c)(JP_c)ᵀ under the constraints alone; a direction is
+    kept when its mobility Σₜ ‖uᵀJP‖² is at least ``keep`` times what it was under the
+    constraints (after com_xy is selected, the com keeps only z).
     """
-    values, vectors = np.linalg.eigh(np.einsum("tfv,tgv->fg", remaining, remaining))
-    gram0 = np.einsum("tfv,tgv->fg", original, original)
-    before = np.einsum("fk,fg,gk->k", vectors, gram0, vectors, optimize=True)
+    values, vectors = np.linalg.eigh(_gram(remaining))
+    before = np.einsum("fk,fg,gk->k", vectors, gram0, vectors)
     return vectors[:, values > keep * np.maximum(before, 1e-300)]
 
 
@@ -310,17 +320,21 @@ class _Selection:
     def __init__(self, context: IdentificationContext, start: int, stop: int) -> None:
         self.context = context
         self.window = slice(start, stop)
-        self.dt = context.dt
-        self.qdot = context.velocity.qdot[self.window]
-        self.noise = context.noise[:, self.window]
+        stride = max(1, context.velocity.window // 5) if context.settings.decimate else 1
+        self.coarse = slice(start, stop, stride)
+        self.dt = context.dt * stride
+        self.qdot = context.velocity.qdot[self.coarse]
+        self.noise = context.noise[:, self.coarse]
         self.times = context.sweep.times[self.window]
+        self.coarse_times = context.sweep.times[self.coarse]
         self.settings = context.settings
         self.model: TaskModel = TASK_MODELS[self.settings.model]
         self._fits: dict[tuple[str, int], TaskFit] = {}
         self._grams: dict[str, np.ndarray] = {}
 
     def jacobian(self, name: str) -> np.ndarray:
-        return self.context.sweep.jacobians[name][self.window]
+        """The feature Jacobian on the (decimated) frames the projections run on."""
+        return self.context.sweep.jacobians[name][self.coarse]
 
     def feature(self, name: str) -> np.ndarray:
         return self.context.sweep.features[name][self.window]
@@ -364,16 +378,16 @@ class _Selection:
         extras = self.context.sweep.extras[name]
         return batched_gaze_jacobian(
             self.fit(name).target,
-            extras["origin"][self.window],
-            extras["rotation"][self.window],
-            extras["local_jacobian"][self.window],
+            extras["origin"][self.coarse],
+            extras["rotation"][self.coarse],
+            extras["local_jacobian"][self.coarse],
         )
 
     def feature_noise(self, name: str, directions: np.ndarray | None = None) -> float:
         """RMS noise [feature units] the smoothed joint noise leaves on a feature coordinate."""
         if name not in self._grams:
             jacobian = self.jacobian(name)
-            self._grams[name] = np.einsum("tfv,tgv->fg", jacobian, jacobian) / len(jacobian)
+            self._grams[name] = _gram(jacobian) / len(jacobian)
         gram = self._grams[name]
         if directions is not None and not isinstance(self.context.library[name], GazeTask):
             gram = directions.T @ gram @ directions
@@ -394,8 +408,8 @@ class _Selection:
         noise. Returns (held, observed / attainable displacement).
         """
         jacobian = self.jacobian(name)
-        feature = self.feature(name)
-        displacement = self.context.velocity.displacement[self.window]
+        feature = self.context.sweep.features[name][self.coarse]
+        displacement = self.context.velocity.displacement[self.coarse]
         attainable = np.einsum(
             "tfv,tv->tf", np.abs(jacobian), np.abs(displacement - displacement[0])
         )
@@ -485,6 +499,7 @@ class _Candidate:
     fit: TaskFit
     chi: float
     snr: float
+    directions: np.ndarray
 
 
 def _recognised(
@@ -567,8 +582,14 @@ def identify_window(
         constraints: other candidate names to hold; held features are detected as well.
     """
     stop = context.motion.n_frames if stop is None else stop
-    if not 0 <= start < stop <= context.motion.n_frames or stop - start < 2:
+    if not 0 <= start < stop <= context.motion.n_frames:
         raise SotseqError(f"window [{start}, {stop}) is not inside the motion's frames")
+    shortest = max(2 * context.velocity.window, MIN_FRAMES)
+    if stop - start < shortest:
+        raise MotionError(
+            f"{stop - start} frames ({(stop - start) * context.dt:.3g} s) are too few to identify "
+            f"tasks: at least {shortest} (two velocity-filter windows) are needed"
+        )
     library, settings = context.library, context.settings
     for name in (*contacts, *constraints):
         library[name]
@@ -585,6 +606,10 @@ def identify_window(
     blocks = [selection.jacobian(n) for n in names]
     offsets = np.cumsum([0, *(b.shape[1] for b in blocks)])
     everything = np.concatenate(blocks, axis=1) if blocks else np.zeros((n_frames, 0, nv))
+
+    constrained_grams = [
+        _gram(everything[:, offsets[i] : offsets[i + 1]] @ constrained) for i in range(len(names))
+    ]
 
     def project(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return (p @ qdot[..., None])[..., 0], p @ noise
@@ -603,7 +628,8 @@ def identify_window(
     significance0 = float(_significance(remaining[None], dt)[0])
     floor0 = float(np.max(_significance(np.moveaxis(remaining_noise, -1, 0), dt)))
     moving = significance0 > settings.noise_factor * floor0 and significance0 > 1e-9
-    baseline, _ = measure(remaining, remaining_noise)
+    baseline, baseline_floor = measure(remaining, remaining_noise)
+    shown_significance, shown_floor = baseline, baseline_floor
     ratios = [1.0]
     selected: list[str] = []
     explained: dict[str, float] = {}
@@ -615,7 +641,7 @@ def identify_window(
             settings.noise_factor * floor, settings.relative_threshold * significance0
         ):
             break
-        shown_significance, shown_floor = measure(remaining, remaining_noise)
+        mobility = everything @ projector
         round_: list[_Candidate] = []
         for i, name in enumerate(names):
             if name in taken:
@@ -625,8 +651,7 @@ def identify_window(
             if shown_significance[i] <= settings.relative_threshold * baseline[i]:
                 continue
             block = slice(offsets[i], offsets[i + 1])
-            jacobian = everything[:, block]
-            directions = _free_directions(jacobian @ projector, jacobian @ constrained, 0.1)
+            directions = _free_directions(mobility[:, block], constrained_grams[i], 0.1)
             if directions.shape[1] == 0:
                 continue
             fit = selection.fit(name, directions)
@@ -638,7 +663,7 @@ def identify_window(
                 " snr %.3g", name, shown_significance[i], shown_floor[i], directions.shape[1],
                 fit.r2, chi, snr,
             )  # fmt: skip
-            round_.append(_Candidate(name, float(shown_significance[i]), fit, chi, snr))
+            round_.append(_Candidate(name, float(shown_significance[i]), fit, chi, snr, directions))
         acceptable = [
             c
             for c in round_
@@ -648,15 +673,17 @@ def identify_window(
         ]
         if not acceptable:
             break
-        chosen = min(acceptable, key=lambda c: c.chi).name
+        best = min(acceptable, key=lambda c: c.chi)
+        chosen = best.name
         control = selection.control_jacobian(chosen)
         updated = _projector_update(projector, control, settings.rcond)
         # candidates with the same null space under the constraints are one task
-        after, after_floor = measure(*project(updated))
+        new_remaining, new_noise = project(updated)
+        shown_significance, shown_floor = measure(new_remaining, new_noise)
         vanished = {
             names[i]
             for i in range(len(names))
-            if after[i] <= settings.noise_factor * after_floor[i]
+            if shown_significance[i] <= settings.noise_factor * shown_floor[i]
         }
         equivalent = tuple(
             c.name
@@ -669,21 +696,30 @@ def identify_window(
                 _projector_update(projector, selection.jacobian(c.name), settings.rcond),
             )
         )
-        # a choice that contains an earlier one (com after com_xy) replaces it
-        alone = _projector_update(constrained, control, settings.rcond)
-        for earlier in selected:
-            if _projected_out(selection.control_jacobian(earlier) @ constrained, alone):
-                selected[selected.index(earlier)] = chosen
-                explained[chosen] = explained.pop(earlier)
-                alternatives[chosen] = (*alternatives.pop(earlier), earlier)
-                break
+        # a choice that contains an earlier one (com after com_xy) replaces it; only a choice
+        # that had lost free directions can
+        replaced = None
+        if best.directions.shape[1] < control.shape[1]:
+            alone = _projector_update(constrained, control, settings.rcond)
+            replaced = next(
+                (
+                    earlier
+                    for earlier in selected
+                    if _projected_out(selection.control_jacobian(earlier) @ constrained, alone)
+                ),
+                None,
+            )
+        if replaced is not None:
+            selected[selected.index(replaced)] = chosen
+            explained[chosen] = explained.pop(replaced)
+            alternatives[chosen] = (*alternatives.pop(replaced), replaced)
         else:
             selected.append(chosen)
             explained[chosen] = 0.0
             alternatives[chosen] = ()
         alternatives[chosen] = (*alternatives[chosen], *equivalent)
         projector = updated
-        new_remaining, remaining_noise = project(projector)
+        remaining_noise = new_noise
         if energy0 > 0:
             explained[chosen] += (_energy(remaining, dt) - _energy(new_remaining, dt)) / energy0
         remaining = new_remaining
@@ -711,6 +747,7 @@ def identify_window(
         t_end=float(selection.times[-1]),
         projected_norms=np.array(norms),
         times=selection.times,
+        projection_times=selection.coarse_times,
         velocity=context.velocity,
         sweep=context.sweep,
     )
@@ -739,9 +776,9 @@ def identify_stack(
 
 def projected_motion_norms(
     context: IdentificationContext, tasks: Sequence[str], contacts: Sequence[str] = ()
-) -> np.ndarray:
-    """‖P q̇‖(t) ``(len(tasks) + 1, T)`` after the constraints (contacts and held features, as
-    identification puts them first), then after each named task in turn.
+) -> tuple[np.ndarray, np.ndarray]:
+    """Times ``(T',)`` and ‖P q̇‖(t) ``(len(tasks) + 1, T')`` after the constraints (contacts and
+    held features, as identification puts them first), then after each named task in turn.
 
     The curve of the paper's Fig. 3 (right hand projected out of a "task" and a "no task"
     motion) for any choice of tasks, with no selection involved.
@@ -754,4 +791,4 @@ def projected_motion_norms(
         jacobian = selection.jacobian(name)
         projector = _projector_update(projector, jacobian, context.settings.rcond)
         norms.append(np.linalg.norm((projector @ selection.qdot[..., None])[..., 0], axis=1))
-    return np.array(norms)
+    return selection.coarse_times, np.array(norms)

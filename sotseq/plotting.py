@@ -82,7 +82,7 @@ def plot_identification(stack: Stack, path: str | os.PathLike[str], title: str =
     ax = fig.add_subplot(grid[rows - 1, :])
     labels = ["‖q̇‖", "constraints", *(f"− {t.name}" for t in tasks)]
     for curve, label in zip(stack.projected_norms, labels, strict=False):
-        ax.plot(times, curve, label=label, lw=1.2)
+        ax.plot(stack.projection_times, curve, label=label, lw=1.2)
     ax.set_xlabel("t [s]")
     ax.set_ylabel("‖P q̇‖")
     ax.set_title(

@@ -4,10 +4,12 @@ Observed data is q(t) only, with noise. Plain differences amplify the noise by �
 each coordinate is fitted locally by a cubic over a sliding window (Savitzky–Golay), which gives
 a smoothed q and its derivative in one pass.
 
-The free-flyer root lives on SE(3): configurations are first lifted to tangent coordinates
-x_k = q_0 ⊖ ... = ``pinocchio.difference(q_0, q_k)`` (exact for revolute joints, log₆ for the
-root), filtered there, mapped back with ``integrate``, and the derivative ẋ is turned into the
-tangent velocity v with the inverse of ``dDifference`` (only the 6×6 root block differs from I).
+The free-flyer root lives on SE(3): configurations are lifted to tangent coordinates by
+summing the steps between consecutive frames, x_k = Σⱼ≤ₖ ``pinocchio.difference(q_{j−1}, q_j)``
+(exact for revolute joints; for the root the sum of body-frame twists, which never wraps
+however far the base turns), filtered there; the derivative of x is the tangent velocity
+(the root's body twist, to second order in the step), and the smoothing correction x̂_k − x_k is
+applied to each frame with ``integrate``.
 
 The joint noise σ is estimated, unless given, from third differences of the joint coordinates:
 for white noise Δ³n has variance 20σ², while a smooth signal contributes only dt³ q⃛. The median
@@ -42,7 +44,7 @@ class VelocityEstimate:
             coordinate after the filter (σ ‖h‖ / dt, h the derivative filter's coefficients).
         position_noise_std: [rad] the same for the smoothed coordinates.
         window: filter window [samples]; 0 when the motion was too short to filter.
-        displacement: ``(T, nv)`` smoothed tangent coordinates q(t) ⊖ q(0).
+        displacement: ``(T, nv)`` smoothed tangent coordinates x(t) (see the module doc).
     """
 
     q: np.ndarray
@@ -90,8 +92,8 @@ def estimate_velocity(
         raise SotseqError(f"velocity window must be > 0 s, got {window}")
     model, dt = robot.model, motion.dt
     n_frames = motion.n_frames
-    q0 = motion.q[0]
-    lifted = np.array([pin.difference(model, q0, q) for q in motion.q])
+    steps = [pin.difference(model, a, b) for a, b in zip(motion.q[:-1], motion.q[1:], strict=True)]
+    lifted = np.vstack([np.zeros(robot.nv), np.cumsum(steps, axis=0)])
     samples = _window_samples(window, dt, n_frames)
     sigma = estimate_noise(robot, motion.q) if noise_std is None else float(noise_std)
     if samples:
@@ -103,12 +105,11 @@ def estimate_velocity(
         smooth = lifted
         rate = np.gradient(lifted, dt, axis=0)
         gain_v, gain_q = np.sqrt(0.5), 1.0
-    q_smooth = np.array([pin.integrate(model, q0, x) for x in smooth])
-    qdot = rate.copy()
-    if robot.has_free_flyer:
-        for k, q in enumerate(q_smooth):
-            block = pin.dDifference(model, q0, q, pin.ARG1)[:6, :6]
-            qdot[k, :6] = np.linalg.solve(block, rate[k, :6])
+    correction = smooth - lifted
+    q_smooth = np.array(
+        [pin.integrate(model, q, c) for q, c in zip(motion.q, correction, strict=True)]
+    )
+    qdot = rate
     return VelocityEstimate(
         q=q_smooth,
         qdot=qdot,

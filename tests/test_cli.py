@@ -84,3 +84,67 @@ def test_plot_with_unknown_task_name(tmp_path: Path) -> None:
     result = run("plot", str(motion_path), "--tasks", "right_hand,third_arm", "-o", "x.png")
     assert result.returncode == 2
     assert "unknown task 'third_arm'; known: com" in result.stderr
+
+
+def test_identify_writes_stack_plot_and_replay(tmp_path: Path) -> None:
+    import json
+
+    motion_path = tmp_path / "m.npz"
+    assert (
+        run("simulate", "reach-task", "--seed", "1", "--noisy", "-o", str(motion_path)).returncode
+        == 0
+    )
+    stack_path, figure, replay = tmp_path / "s.json", tmp_path / "f.png", tmp_path / "r.npz"
+    result = run(
+        "identify", str(motion_path), "-o", str(stack_path), "--plot", str(figure),
+        "--replay", str(replay),
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    assert "right_hand" in result.stdout and "left_hand" in result.stdout
+    document = json.loads(stack_path.read_text())
+    assert document["schema"] == "sotseq/stack/v1"
+    assert {t["name"] for t in document["tasks"]} == {"right_hand", "left_hand"}
+    assert all({"name", "kind", "frame", "target", "gain"} <= set(t) for t in document["tasks"])
+    assert figure.read_bytes()[:4] == b"\x89PNG"
+    replayed = read_motion(replay)
+    original = read_motion(motion_path)
+    assert replayed.n_frames == original.n_frames
+    assert np.sqrt(np.mean((replayed.q[:, 7:] - original.q[:, 7:]) ** 2)) < 5e-3
+
+
+def test_projection_separates_task_from_no_task(tmp_path: Path) -> None:
+    for scenario in ("reach-no-task", "reach-task"):
+        path = str(tmp_path / f"{scenario}.npz")
+        assert run("simulate", scenario, "--seed", "0", "--noisy", "-o", path).returncode == 0
+    result = run(
+        "projection", str(tmp_path / "reach-no-task.npz"), str(tmp_path / "reach-task.npz"),
+        "--tasks", "right_hand", "-o", str(tmp_path / "fig3.png"),
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    energies = [float(line.rsplit("=", 1)[1]) for line in result.stdout.splitlines() if "∫" in line]
+    assert len(energies) == 2 and energies[1] > 10 * energies[0]
+
+
+def test_evaluate_prints_figures() -> None:
+    result = run("evaluate", "--scenario", "reach-no-task", "--n", "2", "--noise", "0")
+    assert result.returncode == 0, result.stderr
+    assert "exact_set_accuracy" in result.stdout and "│ 1 " in result.stdout
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (("identify", "absent.npz"), "does not exist"),
+        (("identify", "m.npz", "--contacts", "third_foot"), "unknown task 'third_foot'"),
+        (("identify", "m.npz", "--window", "0"), "--window must be > 0"),
+        (("identify", "m.npz", "--noise", "nan"), "--noise must be a finite"),
+        (("evaluate", "--n", "0"), "--n must be ≥ 1"),
+    ],
+)
+def test_identify_errors(tmp_path: Path, args: tuple[str, ...], message: str) -> None:
+    assert run("simulate", "reach-no-task", "-o", str(tmp_path / "m.npz")).returncode == 0
+    result = subprocess.run(
+        [SOTSEQ, *args], capture_output=True, text=True, timeout=300, cwd=tmp_path
+    )
+    assert result.returncode == 2, result.stdout
+    assert message in result.stderr and "Traceback" not in result.stderr
