@@ -5,14 +5,8 @@
 # Usage: ./scripts/run.sh [output folder, default ./out]
 set -euo pipefail
 cd "$(dirname "$0")/.."
-venv="${SOTSEQ_VENV:-.venv}"
 out="${1:-out}"
-python="${PYTHON:-python3.11}"
-command -v "$python" >/dev/null 2>&1 || python=python3
-if [ ! -x "$venv/bin/python" ]; then
-    "$python" -m venv "$venv"
-fi
-"$venv/bin/python" -m pip install --quiet --upgrade pip
+. scripts/venv.sh
 "$venv/bin/python" -m pip install --quiet .
 mkdir -p "$out"
 "$venv/bin/sotseq" robots

@@ -3,13 +3,7 @@
 # Usage: ./scripts/test.sh [pytest arguments]      (SOTSEQ_VENV=path picks the venv, default .venv)
 set -euo pipefail
 cd "$(dirname "$0")/.."
-venv="${SOTSEQ_VENV:-.venv}"
-python="${PYTHON:-python3.11}"
-command -v "$python" >/dev/null 2>&1 || python=python3
-if [ ! -x "$venv/bin/python" ]; then
-    "$python" -m venv "$venv"
-fi
-"$venv/bin/python" -m pip install --quiet --upgrade pip
+. scripts/venv.sh
 "$venv/bin/python" -m pip install --quiet ".[test]"
 echo "== ruff"
 "$venv/bin/ruff" check .
@@ -18,4 +12,4 @@ echo "== mypy"
 "$venv/bin/mypy"
 echo "== pytest"
 # The installed package is what runs (pytest, not python -m pytest, keeps the repo off sys.path).
-cd tests && exec "../$venv/bin/pytest" -c ../pyproject.toml --rootdir .. "$@"
+cd tests && exec "$venv/bin/pytest" -c ../pyproject.toml --rootdir .. "$@"

@@ -232,7 +232,11 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         )
     if args.json:
         with atomic_write(args.json, "w") as handle:
-            json.dump({"scenario": args.scenario, "noise": args.noise, **summary}, handle, indent=2)
+            clean = {
+                k: (None if isinstance(v, float) and not np.isfinite(v) else v)
+                for k, v in summary.items()
+            }
+            json.dump({"scenario": args.scenario, "noise": args.noise, **clean}, handle, indent=2)
     return 0
 
 

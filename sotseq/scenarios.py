@@ -248,11 +248,18 @@ def boxing(bench: _Bench, rng: np.random.Generator, duration: float | None) -> S
     q0 = _stance(bench.robot)
     guard = (bench.feature("right_hand", q0), bench.feature("left_hand", q0))
     held = bench.held("left_foot", "right_foot", "com", q=q0)
+    # the label sequence and timing are drawn once, so that redrawing the targets of a draw
+    # that hit a joint limit leaves the chain's statistics untouched
+    labels, starts = [], []
+    t, state = 0.0, int(rng.choice(len(BOXING_LABELS), p=BOXING_START))
+    while t < duration - 0.3:
+        labels.append(BOXING_LABELS[state])
+        starts.append(round(t / DT) * DT)
+        t += float(rng.uniform(0.6, 1.0))
+        state = int(rng.choice(len(BOXING_LABELS), p=BOXING_TRANSITIONS[state]))
     for _ in range(MAX_ATTEMPTS):
-        phases: list[StackPhase] = []
-        t, state = 0.0, int(rng.choice(len(BOXING_LABELS), p=BOXING_START))
-        while t < duration - 0.3:
-            label = BOXING_LABELS[state]
+        phases = []
+        for label, start in zip(labels, starts, strict=True):
             right, left = _boxing_targets(label, rng, guard)
             gains = rng.uniform(5.0, 8.0, 2)
             entries = (
@@ -260,9 +267,7 @@ def boxing(bench: _Bench, rng: np.random.Generator, duration: float | None) -> S
                 bench.task("right_hand", gains[0], right),
                 bench.task("left_hand", gains[1], left),
             )
-            phases.append(StackPhase(round(t / DT) * DT, entries, label))
-            t += float(rng.uniform(0.6, 1.0))
-            state = int(rng.choice(len(BOXING_LABELS), p=BOXING_TRANSITIONS[state]))
+            phases.append(StackPhase(start, entries, label))
         simulation = bench.run(phases, duration, q0, ("left_foot", "right_foot"))
         if simulation is not None:
             assert simulation.motion.truth is not None

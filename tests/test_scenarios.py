@@ -108,6 +108,8 @@ def test_tasks_reach_their_targets(simulations, case) -> None:
     tolerance = 1e-2 if case[0] == "boxing" else 1e-3
     checked = 0
     for segment in simulation.motion.truth["segments"]:
+        if case[0] == "boxing" and segment["t_end"] - segment["t_start"] < 0.6:
+            continue  # the last instance, cut short by the end of the motion, has not converged
         k = frame_at(simulation, segment["t_end"])
         for record in segment["tasks"]:
             if record["held"]:
