@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Install sotseq into a virtual environment and run the main job on the embedded defaults:
 # generate noisy Talos motions from known stacks, recognise their stacks of tasks, replay them,
-# and plot trajectories, fits and projected-motion norms.
+# segment a long boxing motion with the shipped sequence model, and plot trajectories, fits,
+# projected-motion norms and the segment timeline.
 # Usage: ./scripts/run.sh [output folder, default ./out]
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -21,3 +22,6 @@ mkdir -p "$out"
 "$venv/bin/sotseq" identify "$out/scale.npz" -o "$out/scale.stack.json" --plot "$out/scale.fit.png"
 "$venv/bin/sotseq" simulate boxing --seed 0 --noisy -o "$out/boxing.npz"
 "$venv/bin/sotseq" plot "$out/boxing.npz" --tasks right_hand,left_hand,com,gaze -o "$out/boxing.png"
+# the shipped sequence model (boxing-talos) segments and labels the long motion
+"$venv/bin/sotseq" segment "$out/boxing.npz" -o "$out/boxing.segments.json" \
+    --plot "$out/boxing.timeline.png"

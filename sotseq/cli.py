@@ -10,6 +10,7 @@ import json
 import logging
 import sys
 from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -31,10 +32,31 @@ from sotseq.identification import (
 )
 from sotseq.kinematics import sweep_kinematics
 from sotseq.motion_io import read_motion, write_motion
-from sotseq.plotting import plot_identification, plot_projection_norms, plot_task_trajectories
+from sotseq.plotting import (
+    plot_identification,
+    plot_projection_norms,
+    plot_task_trajectories,
+    plot_timeline,
+)
 from sotseq.replay import replay_stack
 from sotseq.robots import known_robots, load_robot
 from sotseq.scenarios import DEFAULT_NOISE, SCENARIOS, generate
+from sotseq.segmentation import (
+    DEFAULT_EFFECTORS,
+    SegmentationSettings,
+    segment_motion,
+    segmentation_to_json,
+)
+from sotseq.sequence_model import (
+    DEFAULT_MODEL,
+    ModelMismatchError,
+    load_model,
+    resolve_model,
+    train_supervised,
+    train_unsupervised,
+    truth_labels,
+    valid_model_name,
+)
 
 EXIT_ERROR = 2
 console = Console(width=None if sys.stdout.isatty() else 150)
@@ -240,6 +262,84 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_train(args: argparse.Namespace) -> int:
+    from rich.progress import Progress
+
+    output = Path(args.output)
+    if output.suffix != ".json":
+        output = output.with_name(output.name + ".json")
+    if not valid_model_name(output.stem):
+        raise SotseqError(f"invalid model name {output.stem!r}")
+    if not args.labels and args.states is None:
+        raise SotseqError("unlabelled training needs --states N")
+    effectors = _names(args.effectors) or list(DEFAULT_EFFECTORS)
+    segmentations, labels = [], []
+    with Progress(console=console, transient=True) as progress:
+        bar = progress.add_task("segmenting demonstrations", total=len(args.demos))
+        for path in args.demos:
+            motion = read_motion(path)
+            segmentation = segment_motion(motion, effectors=effectors)
+            if args.labels:
+                if not motion.truth or not motion.truth.get("segments"):
+                    raise SotseqError(f"{path} has no labelled segments (truth) for --labels")
+                labels.append(truth_labels(segmentation, motion.truth))
+            segmentations.append(segmentation)
+            progress.update(bar, advance=1)
+    metadata = {
+        "name": output.stem,
+        "demonstrations": len(args.demos),
+        "segments": sum(len(g.segments) for g in segmentations),
+        "trained_with": "sotseq " + __version__,
+    }
+    if args.labels:
+        model = train_supervised(segmentations, labels, metadata=metadata)
+    else:
+        model = train_unsupervised(segmentations, args.states, seed=args.seed, metadata=metadata)
+    model = replace(model, segmentation={"min_duration": SegmentationSettings().min_duration})
+    model.save(output)
+    console.print(
+        f"wrote {output}: {model.n_states} states {list(model.labels)} from "
+        f"{metadata['segments']} segments of {len(args.demos)} demonstrations",
+        highlight=False,
+    )
+    return 0
+
+
+def _cmd_segment(args: argparse.Namespace) -> int:
+    model = load_model(resolve_model(args.model))
+    motion = read_motion(args.motion, robot=args.robot)
+    if motion.robot != model.robot:
+        raise ModelMismatchError(
+            f"model {model.name!r} was trained for robot {model.robot!r}, the motion is of "
+            f"{motion.robot!r}"
+        )
+    context = prepare_identification(motion)
+    segmentation = model.decode(segment_motion(motion, effectors=model.effectors, context=context))
+    table = Table(title=f"{args.motion}: {len(segmentation.segments)} segments ({model.name})")
+    for column in ("start [s]", "end [s]", "label", "p", "recognised tasks"):
+        table.add_column(column)
+    for segment in segmentation.segments:
+        table.add_row(
+            f"{segment.t_start:.3f}",
+            f"{segment.t_end:.3f}",
+            segment.label or "?",
+            f"{segment.probability:.2f}" if segment.probability is not None else "-",
+            ", ".join(
+                f"{t.name} → {_vector(t.target)} λ={t.gain:.1f}" for t in segment.stack.tasks
+            ),
+        )
+    console.print(table)
+    if args.output:
+        with atomic_write(args.output, "w") as handle:
+            json.dump(segmentation_to_json(segmentation), handle, indent=1)
+        console.print(f"wrote {args.output}", highlight=False)
+    if args.plot:
+        truth = (motion.truth or {}).get("segments")
+        plot_timeline(segmentation, context.sweep, args.plot, truth=truth, title=str(args.motion))
+        console.print(f"wrote {args.plot}", highlight=False)
+    return 0
+
+
 def _identification_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--robot", default=None, help="override the robot the file names")
     parser.add_argument("--contacts", default=None, help="comma-separated candidate names")
@@ -305,6 +405,23 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--no-replay", action="store_true", help="skip the replay check")
     evaluate.add_argument("--json", default=None, help="write the figures as JSON")
     evaluate.set_defaults(run=_cmd_evaluate)
+
+    train = commands.add_parser("train", help="train a sequence model (HMM) on demonstrations")
+    train.add_argument("demos", nargs="+", help="motion files")
+    train.add_argument("--labels", action="store_true", help="supervised, from the demos' truth")
+    train.add_argument("--states", type=int, default=None, help="states (unlabelled training)")
+    train.add_argument("--effectors", default=None, help="comma-separated candidate names")
+    train.add_argument("--seed", type=int, default=0)
+    train.add_argument("-o", "--output", required=True, help="model file (models/NAME.json)")
+    train.set_defaults(run=_cmd_train)
+
+    segment = commands.add_parser("segment", help="segment a motion into labelled stacks")
+    segment.add_argument("motion")
+    segment.add_argument("--robot", default=None, help="override the robot the file names")
+    segment.add_argument("--model", default=DEFAULT_MODEL, help="model name or file")
+    segment.add_argument("-o", "--output", default=None, help="segments JSON file")
+    segment.add_argument("--plot", default=None, help="timeline figure")
+    segment.set_defaults(run=_cmd_segment)
     return parser
 
 

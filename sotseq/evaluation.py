@@ -9,11 +9,12 @@ from __future__ import annotations
 
 import logging
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from sotseq.errors import SotseqError
 from sotseq.identification import IdentificationSettings, Stack, identify_stack
 from sotseq.replay import replay_stack
 from sotseq.scenarios import generate
@@ -178,3 +179,100 @@ def evaluate_identification(
         if progress is not None:
             progress(i + 1)
     return EvaluationReport(scenario=scenario, noise=noise, results=tuple(results))
+
+
+def frame_accuracy(predicted: Sequence[str | None], expected: Sequence[str | None]) -> float:
+    """Share of frames whose label is right."""
+    return float(np.mean([a == b for a, b in zip(predicted, expected, strict=True)]))
+
+
+def _runs(labels: Sequence[str | None]) -> list[str | None]:
+    return [label for i, label in enumerate(labels) if i == 0 or label != labels[i - 1]]
+
+
+def edit_score(predicted: Sequence[str], expected: Sequence[str]) -> float:
+    """Segmental edit score, 100 (1 − Levenshtein / max length), on segment label sequences."""
+    a, b = list(predicted), list(expected)
+    if not a and not b:
+        return 100.0
+    distance = np.arange(len(b) + 1, dtype=float)
+    for i in range(1, len(a) + 1):
+        previous, distance[0] = distance.copy(), i
+        for j in range(1, len(b) + 1):
+            distance[j] = min(
+                previous[j] + 1, distance[j - 1] + 1, previous[j - 1] + (a[i - 1] != b[j - 1])
+            )
+    return float(100.0 * (1.0 - distance[-1] / max(len(a), len(b))))
+
+
+def boundary_f1(
+    predicted: Sequence[float], expected: Sequence[float], tolerance: float = 0.1
+) -> float:
+    """F1 of boundary times matched one-to-one within ``tolerance`` [s]."""
+    from scipy.optimize import linear_sum_assignment
+
+    if not len(predicted) and not len(expected):
+        return 1.0
+    if not len(predicted) or not len(expected):
+        return 0.0
+    cost = np.abs(np.subtract.outer(np.asarray(predicted), np.asarray(expected)))
+    rows, cols = linear_sum_assignment(cost)
+    hits = int(np.sum(cost[rows, cols] <= tolerance))
+    precision, recall = hits / len(predicted), hits / len(expected)
+    return 2 * precision * recall / (precision + recall) if hits else 0.0
+
+
+def f1_at_iou(
+    predicted: Sequence[tuple[float, float, str]],
+    expected: Sequence[tuple[float, float, str]],
+    threshold: float = 0.5,
+) -> float:
+    """Segment F1: a predicted segment hits an unmatched true one of its label with IoU ≥ 0.5."""
+    used = set()
+    hits = 0
+    for start, end, label in predicted:
+        for j, (s, e, lab) in enumerate(expected):
+            if j in used or lab != label:
+                continue
+            union = max(end, e) - min(start, s)
+            iou = max(0.0, min(end, e) - max(start, s)) / union if union > 0 else 0.0
+            if iou >= threshold:
+                used.add(j)
+                hits += 1
+                break
+    if not predicted or not expected:
+        return float(not predicted and not expected)
+    precision, recall = hits / len(predicted), hits / len(expected)
+    return 2 * precision * recall / (precision + recall) if hits else 0.0
+
+
+def match_states(
+    decoded: Sequence[str], truth: Sequence[str], states: Sequence[str], true_states: Sequence[str]
+) -> dict[str, str]:
+    """Learned state → true label, by the Hungarian matching that maximises the number of
+    segments on which the decoded states and the truth agree."""
+    from scipy.optimize import linear_sum_assignment
+
+    counts = np.zeros((len(states), len(true_states)))
+    row, col = {s: i for i, s in enumerate(states)}, {s: i for i, s in enumerate(true_states)}
+    for a, b in zip(decoded, truth, strict=True):
+        counts[row[a], col[b]] += 1
+    rows, cols = linear_sum_assignment(-counts)
+    return {states[r]: true_states[c] for r, c in zip(rows, cols, strict=True)}
+
+
+def matched_transition_error(
+    learned: np.ndarray,
+    true: np.ndarray,
+    learned_states: Sequence[str],
+    true_states: Sequence[str],
+    assignment: dict[str, str] | None = None,
+) -> float:
+    """max |P_learned − P_true| with learned states renamed by ``assignment`` (learned → true;
+    by default states are matched by name, as in a supervised model)."""
+    assignment = assignment or {name: name for name in learned_states}
+    position = {assignment[name]: i for i, name in enumerate(learned_states)}
+    if set(position) != set(true_states):
+        raise SotseqError(f"states {sorted(position)} do not match {sorted(true_states)}")
+    order = [position[name] for name in true_states]
+    return float(np.max(np.abs(learned[np.ix_(order, order)] - true)))

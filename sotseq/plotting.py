@@ -14,6 +14,7 @@ import numpy as np
 from sotseq.fitting import TASK_MODELS
 from sotseq.identification import Stack
 from sotseq.kinematics import KinematicsSweep
+from sotseq.segmentation import Segmentation
 
 _AXES = {1: ("",), 2: ("x", "y"), 3: ("x", "y", "z")}
 
@@ -125,3 +126,54 @@ def _save(fig: plt.Figure, path: str | os.PathLike[str]) -> Path:
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def plot_timeline(
+    segmentation: Segmentation,
+    sweep: KinematicsSweep,
+    path: str | os.PathLike[str],
+    truth: list[dict] | None = None,
+    title: str = "",
+) -> Path:
+    """Segments as coloured spans over the effector trajectories, with labels and
+    probabilities; the true segments, when known, as a strip underneath."""
+    effectors = list(segmentation.effectors)
+    labels = sorted(
+        {s.label or "?" for s in segmentation.segments} | {t["label"] for t in truth or []}
+    )
+    colours = {label: plt.cm.tab10(i % 10) for i, label in enumerate(labels)}
+    rows = len(effectors) + (1 if truth else 0)
+    ratios = [3] * len(effectors) + ([0.6] if truth else [])
+    fig, axes = plt.subplots(
+        rows, 1, figsize=(13, 2.4 * len(effectors) + 1), sharex=True, squeeze=False,
+        gridspec_kw={"height_ratios": ratios},
+    )  # fmt: skip
+    for ax, name in zip(axes[:, 0], effectors, strict=False):
+        values = sweep.features[name]
+        for d, axis in enumerate("xyz"[: values.shape[1]]):
+            ax.plot(sweep.times, values[:, d], color="k", lw=0.8, alpha=0.4 + 0.2 * d)
+            ax.text(sweep.times[-1], values[-1, d], f" {axis}", fontsize=7, va="center")
+        for segment in segmentation.segments:
+            label = segment.label or "?"
+            ax.axvspan(segment.t_start, segment.t_end, color=colours[label], alpha=0.25, lw=0)
+        ax.set_ylabel(f"{name} [m]")
+        ax.grid(alpha=0.3)
+    top = axes[0, 0]
+    for segment in segmentation.segments:
+        text = segment.label or "?"
+        if segment.probability is not None:
+            text += f"\n{segment.probability:.2f}"
+        top.text(
+            (segment.t_start + segment.t_end) / 2, 1.02, text, transform=top.get_xaxis_transform(),
+            ha="center", va="bottom", fontsize=7, rotation=0,
+        )  # fmt: skip
+    if truth:
+        strip = axes[-1, 0]
+        for span in truth:
+            strip.axvspan(span["t_start"], span["t_end"], color=colours[span["label"]], alpha=0.6)
+        strip.set_yticks([])
+        strip.set_ylabel("truth")
+    axes[-1, 0].set_xlabel("t [s]")
+    if title:
+        fig.suptitle(title, y=1.0)
+    return _save(fig, path)

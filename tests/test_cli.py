@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -143,6 +144,67 @@ def test_evaluate_prints_figures() -> None:
 )
 def test_identify_errors(tmp_path: Path, args: tuple[str, ...], message: str) -> None:
     assert run("simulate", "reach-no-task", "-o", str(tmp_path / "m.npz")).returncode == 0
+    result = subprocess.run(
+        [SOTSEQ, *args], capture_output=True, text=True, timeout=300, cwd=tmp_path
+    )
+    assert result.returncode == 2, result.stdout
+    assert message in result.stderr and "Traceback" not in result.stderr
+
+
+def test_train_and_segment(tmp_path: Path) -> None:
+    import json
+
+    demos = tmp_path / "demos" / "boxing.npz"
+    demos.parent.mkdir()
+    result = run(
+        "simulate", "boxing", "--seed", "1000", "--count", "4", "--noisy", "-o", str(demos)
+    )
+    assert result.returncode == 0, result.stderr
+    paths = sorted(str(p) for p in demos.parent.glob("*.npz"))
+    model = tmp_path / "models" / "tiny"
+    result = run("train", *paths, "--labels", "-o", str(model))
+    assert result.returncode == 0, result.stderr
+    assert (tmp_path / "models" / "tiny.json").is_file()
+    motion = tmp_path / "test.npz"
+    assert run("simulate", "boxing", "--seed", "7", "--noisy", "-o", str(motion)).returncode == 0
+    out, figure = tmp_path / "segments.json", tmp_path / "timeline.png"
+    result = run("segment", str(motion), "-o", str(out), "--plot", str(figure))  # shipped model
+    assert result.returncode == 0, result.stderr
+    document = json.loads(out.read_text())
+    assert document["schema"] == "sotseq/segments/v1" and document["model"] == "boxing-talos"
+    truth = read_motion(motion).truth["segments"]
+    assert [s["label"] for s in document["segments"]] == [s["label"] for s in truth]
+    assert figure.read_bytes()[:4] == b"\x89PNG"
+    result = run("segment", str(motion), "--model", str(tmp_path / "models" / "tiny.json"))
+    assert result.returncode == 0, result.stderr
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (("segment", "m.npz", "--model", "broken.json"), "cannot read model file"),
+        (("segment", "m.npz", "--model", "nope"), "unknown model 'nope'"),
+        (("segment", "m.npz", "--model", "../etc"), "does not exist"),
+        (("segment", "short.npz"), "segmentation needs"),
+        (("segment", "romeo.npz"), "trained for robot 'talos'"),
+        (("train", "m.npz", "-o", "models/x"), "needs --states"),
+        (("train", "m.npz", "--labels", "-o", "models/.hidden"), "invalid model name"),
+        (("train", "plain.npz", "--labels", "-o", "models/x"), "no labelled segments"),
+    ],
+)
+def test_sequence_errors(tmp_path: Path, args: tuple[str, ...], message: str) -> None:
+    from sotseq.motion_io import write_motion
+    from sotseq.scenarios import generate
+
+    motion = generate("boxing", seed=0, duration=1.0).motion
+    write_motion(motion, tmp_path / "m.npz")
+    write_motion(type(motion)(**{**motion.__dict__, "truth": None}), tmp_path / "plain.npz")
+    short = type(motion)(**{**motion.__dict__, "q": motion.q[:30]})
+    write_motion(short, tmp_path / "short.npz")
+    romeo = {"robot": "romeo", "dt": 0.01, "q": [[0, 0, 0, 0, 0, 0, 1] + [0.0] * 55] * 50}
+    (tmp_path / "romeo.json").write_text(json.dumps(romeo))
+    (tmp_path / "broken.json").write_text("{")
+    args = tuple("romeo.json" if a == "romeo.npz" else a for a in args)
     result = subprocess.run(
         [SOTSEQ, *args], capture_output=True, text=True, timeout=300, cwd=tmp_path
     )

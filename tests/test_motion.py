@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -170,3 +171,6 @@ def test_write_is_atomic_and_leaves_no_temporary(tmp_path: Path, reach_motion) -
     write_motion(reach_motion, path)
     assert read_motion(path).n_frames == 601
     assert [p.name for p in tmp_path.iterdir()] == ["m.npz"]
+    umask = os.umask(0)
+    os.umask(umask)
+    assert path.stat().st_mode & 0o777 == 0o666 & ~umask  # the mode a plain open() gives

@@ -1,0 +1,240 @@
+"""Segmentation of long motions into stack instances (paper §V-B).
+
+A long motion is a sequence of stack-of-tasks instances. Within an instance every task decays
+exponentially toward its target, so the joint speed ‖q̇‖ can only fall; when a task's target or
+the stack changes, the reference ė* = −λe jumps and the speed rises sharply. Boundaries are the
+peaks of d‖q̇‖/dt (computed on the filtered velocity of the one kinematics sweep) that stand out
+of the noise floor (synthetic noise of the estimated σ through the same filter) and of the
+motion's own scale, at least ``min_duration`` apart.
+
+Each segment between boundaries is then identified (:func:`identify_window` on the same
+context), giving its stack with fitted targets and gains, and summarised by a feature vector for
+the sequence model: where each *effector* candidate (e.g. both hands) is sent — its fitted
+target when it is a recognised task, its final value otherwise — expressed in the root frame at
+the segment's start, so that the same jab thrown from elsewhere reads the same.
+"""
+
+from __future__ import annotations
+
+import itertools
+import logging
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from scipy.signal import find_peaks, savgol_filter
+
+from sotseq.candidates import CandidateLibrary
+from sotseq.errors import MotionError
+from sotseq.identification import (
+    IdentificationContext,
+    IdentificationSettings,
+    Stack,
+    identify_window,
+    prepare_identification,
+    stack_to_json,
+)
+from sotseq.motion import Motion
+from sotseq.velocity import POLYORDER
+
+logger = logging.getLogger(__name__)
+
+SEGMENTS_SCHEMA = "sotseq/segments/v1"
+DEFAULT_EFFECTORS = ("right_hand", "left_hand")
+
+
+@dataclass(frozen=True)
+class SegmentationSettings:
+    """Boundary detection settings.
+
+    Attributes:
+        min_duration: [s] shortest segment; closer boundaries keep the stronger one.
+        noise_factor: a boundary's speed rise must exceed this many times the noise floor
+            (the largest rise synthetic noise reaches over the whole motion)…
+        relative_height: … and this fraction of the strongest rise of the motion.
+        identification: settings of the per-segment identification.
+    """
+
+    min_duration: float = 0.3
+    noise_factor: float = 5.0
+    relative_height: float = 0.1
+    identification: IdentificationSettings = field(default_factory=IdentificationSettings)
+
+
+@dataclass(frozen=True)
+class Segment:
+    """One stack instance: its time span, recognised stack and symbol features.
+
+    ``label`` and ``probability`` are set by a sequence model (None before decoding).
+    """
+
+    start: int
+    stop: int
+    t_start: float
+    t_end: float
+    stack: Stack
+    features: np.ndarray
+    label: str | None = None
+    probability: float | None = None
+
+
+@dataclass(frozen=True)
+class Segmentation:
+    """The segments of a motion, and the sequence model's view of them if one was used."""
+
+    robot: str
+    dt: float
+    n_frames: int
+    effectors: tuple[str, ...]
+    segments: tuple[Segment, ...]
+    model: str | None = None
+    transitions: np.ndarray | None = None
+    labels: tuple[str, ...] | None = None
+
+    @property
+    def boundaries(self) -> np.ndarray:
+        """Times [s] where a segment starts, the first excepted."""
+        return np.array([s.t_start for s in self.segments[1:]])
+
+    def frame_labels(self) -> list[str | None]:
+        """The label of every frame (``n_frames``)."""
+        labels: list[str | None] = [None] * self.n_frames
+        for segment in self.segments:
+            labels[segment.start : segment.stop] = [segment.label] * (segment.stop - segment.start)
+        return labels
+
+
+def _speed_rise(context: IdentificationContext, edge: int = 0) -> tuple[np.ndarray, float]:
+    """d‖q̇‖/dt over the motion (joints only) and the largest value noise alone reaches away
+    from the ``edge`` first and last frames (where the filter extrapolates)."""
+    robot, velocity, dt = context.robot, context.velocity, context.dt
+    joints = slice(robot.root_nv, None)
+    window = velocity.window if velocity.window else 5
+    window = min(window, len(velocity.qdot) - (1 - len(velocity.qdot) % 2))
+
+    def rise(qdot: np.ndarray) -> np.ndarray:
+        speed = np.linalg.norm(qdot[..., joints], axis=-1)
+        if window <= POLYORDER + 1:
+            return np.gradient(speed, dt, axis=-1)
+        return savgol_filter(speed, window, POLYORDER, deriv=1, delta=dt, axis=-1)
+
+    floor = 0.0
+    if context.noise.size:
+        noise = rise(context.noise)[:, edge : len(velocity.qdot) - edge]
+        floor = float(np.max(np.abs(noise))) if noise.size else 0.0
+    return rise(velocity.qdot), floor
+
+
+def detect_boundaries(
+    context: IdentificationContext, settings: SegmentationSettings | None = None
+) -> np.ndarray:
+    """Frame indices where a new stack instance starts (the speed-rise peaks; module doc)."""
+    settings = settings or SegmentationSettings()
+    edge = max(1, round(settings.min_duration / context.dt))
+    rise, floor = _speed_rise(context, edge)
+    if rise.size == 0 or np.max(rise) <= 0:
+        return np.zeros(0, dtype=int)
+    height = max(settings.noise_factor * floor, settings.relative_height * float(np.max(rise)))
+    peaks, _ = find_peaks(rise, height=height, distance=edge)
+    return peaks[(peaks >= edge) & (peaks <= len(rise) - edge)]
+
+
+def _root_frame(context: IdentificationContext, frame: int) -> tuple[np.ndarray, np.ndarray]:
+    """(position, rotation) of the root at ``frame``: the body frame features are written in."""
+    q = context.velocity.q[frame]
+    if not context.robot.has_free_flyer:
+        return np.zeros(3), np.eye(3)
+    import pinocchio as pin
+
+    rotation = pin.Quaternion(q[6], q[3], q[4], q[5]).toRotationMatrix()
+    return np.array(q[:3]), np.array(rotation)
+
+
+def segment_features(
+    context: IdentificationContext, stack: Stack, start: int, stop: int, effectors: Sequence[str]
+) -> np.ndarray:
+    """Where each effector is sent in the segment, in the root frame at its start ``(3·n,)``."""
+    origin, rotation = _root_frame(context, start)
+    recognised = {t.name: t for t in stack.tasks}
+    parts = []
+    for name in effectors:
+        if name in recognised:
+            point = recognised[name].target
+        else:
+            point = context.sweep.features[name][stop - 1]
+        parts.append(rotation.T @ (np.asarray(point)[:3] - origin))
+    return np.concatenate(parts) if parts else np.zeros(0)
+
+
+def segment_motion(
+    motion: Motion,
+    candidates: CandidateLibrary | None = None,
+    effectors: Sequence[str] = DEFAULT_EFFECTORS,
+    settings: SegmentationSettings | None = None,
+    context: IdentificationContext | None = None,
+) -> Segmentation:
+    """Split ``motion`` into stack instances, each identified, with symbol features.
+
+    Raises:
+        MotionError: the motion is shorter than one segment (``min_duration``).
+        UnknownTaskError: an effector is not in the candidate library.
+    """
+    settings = settings or SegmentationSettings()
+    minimum = round(settings.min_duration / motion.dt) + 1
+    if motion.n_frames < minimum:
+        raise MotionError(
+            f"motion has {motion.n_frames} frames ({motion.duration:.3g} s); segmentation needs "
+            f"at least one segment of {settings.min_duration} s ({minimum} frames)"
+        )
+    context = context or prepare_identification(motion, candidates, settings.identification)
+    context.library.check(list(effectors))
+    cuts = [0, *detect_boundaries(context, settings).tolist(), motion.n_frames]
+    segments = []
+    for start, stop in itertools.pairwise(cuts):
+        stack = identify_window(context, start, stop, contacts=motion.contacts)
+        features = segment_features(context, stack, start, stop, effectors)
+        segments.append(
+            Segment(
+                start=start,
+                stop=stop,
+                t_start=start * motion.dt,
+                t_end=(stop - 1) * motion.dt,
+                stack=stack,
+                features=features,
+            )
+        )
+    logger.info("%d segments", len(segments))
+    return Segmentation(
+        robot=motion.robot,
+        dt=motion.dt,
+        n_frames=motion.n_frames,
+        effectors=tuple(effectors),
+        segments=tuple(segments),
+    )
+
+
+def segmentation_to_json(segmentation: Segmentation) -> dict[str, Any]:
+    """The Segments document (``schema: sotseq/segments/v1``)."""
+    document: dict[str, Any] = {
+        "schema": SEGMENTS_SCHEMA,
+        "robot": segmentation.robot,
+        "effectors": list(segmentation.effectors),
+        "segments": [
+            {
+                "t_start": s.t_start,
+                "t_end": s.t_end,
+                "label": s.label,
+                "probability": s.probability,
+                "stack": stack_to_json(s.stack),
+            }
+            for s in segmentation.segments
+        ],
+    }
+    if segmentation.model is not None:
+        document["model"] = segmentation.model
+    if segmentation.labels is not None:
+        document["labels"] = list(segmentation.labels)
+    if segmentation.transitions is not None:
+        document["transitions"] = segmentation.transitions.tolist()
+    return document
