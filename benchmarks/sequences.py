@@ -6,7 +6,10 @@ segmental edit score, boundary F1 (±0.1 s), F1 at IoU 0.5, the learned transiti
 max error against the generator's (states matched by the Hungarian method for the
 unsupervised model), the same error for the matrix counted from the *true* labels of the
 training demonstrations (the sampling limit of the data), the training time, and the
-segmentation real-time factor.
+segmentation real-time factor, and the online figures: each segment labelled by the forward
+filter from its first 0.2 s (latency of the decision after each true boundary, frame accuracy
+of the online labels), and the particle filter's per-frame labels (frame accuracy, latency
+until the MAP label is the new instance's).
 
     python benchmarks/sequences.py [--train 50] [--test 20] [--json out.json]
 """
@@ -27,9 +30,12 @@ from sotseq.evaluation import (
     frame_accuracy,
     match_states,
     matched_transition_error,
+    online_figures,
 )
+from sotseq.identification import prepare_identification
+from sotseq.particle_filter import InstanceParticleFilter
 from sotseq.scenarios import BOXING_LABELS, BOXING_TRANSITIONS, generate
-from sotseq.segmentation import segment_motion
+from sotseq.segmentation import online_decisions, segment_motion
 from sotseq.sequence_model import train_supervised, train_unsupervised, truth_labels
 
 
@@ -97,6 +103,29 @@ def main() -> None:
     segment_seconds = time.perf_counter() - start
     duration = sum(m.duration for m in test_motions)
 
+    latencies, online_accuracy = [], []
+    start = time.perf_counter()
+    for motion in test_motions:
+        decisions = online_decisions(supervised, motion)
+        found, accuracy = online_figures(
+            decisions, motion.truth["segments"], motion.n_frames, motion.dt
+        )
+        latencies += found
+        online_accuracy.append(accuracy)
+    online_seconds = time.perf_counter() - start
+    tracked_accuracy, tracked_latency = [], []
+    start = time.perf_counter()
+    for motion, _ in tests:
+        context = prepare_identification(motion)
+        tracked = InstanceParticleFilter(supervised, seed=0).track(context).map_labels()
+        tracked_accuracy.append(frame_accuracy(tracked, frame_truth(motion)))
+        for segment in motion.truth["segments"][1:]:
+            first = round(segment["t_start"] / motion.dt)
+            hit = next(
+                (k for k in range(first, motion.n_frames) if tracked[k] == segment["label"]), None
+            )
+            tracked_latency.append((hit - first) * motion.dt if hit is not None else np.inf)
+    tracking_seconds = time.perf_counter() - start
     decoded = [s.label for g in train for s in unsupervised.decode(g).segments]
     flat = [x for sequence in labels for x in sequence]
     mapping = match_states(decoded, flat, unsupervised.labels, BOXING_LABELS)
@@ -117,6 +146,14 @@ def main() -> None:
         "supervised_training_s (segment + count)": train_seconds,
         "unsupervised_em_s": unsupervised_seconds,
         "segmentation_real_time_factor": duration / segment_seconds,
+        "online_median_latency_s": float(np.median(latencies)),
+        "online_share_decided_within_0.3s": float(np.mean(np.array(latencies) <= 0.3)),
+        "online_frame_accuracy": float(np.mean(online_accuracy)),
+        "online_real_time_factor": duration / online_seconds,
+        "particle_filter_frame_accuracy": float(np.mean(tracked_accuracy)),
+        "particle_filter_median_latency_s": float(np.median(tracked_latency)),
+        "particle_filter_share_within_0.3s": float(np.mean(np.array(tracked_latency) <= 0.3)),
+        "particle_filter_real_time_factor (with its sweep)": duration / tracking_seconds,
     }
     print(json.dumps(figures, indent=2))
     if args.json:

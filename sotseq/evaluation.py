@@ -11,6 +11,7 @@ import logging
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -276,3 +277,25 @@ def matched_transition_error(
         raise SotseqError(f"states {sorted(position)} do not match {sorted(true_states)}")
     order = [position[name] for name in true_states]
     return float(np.max(np.abs(learned[np.ix_(order, order)] - true)))
+
+
+def online_figures(
+    decisions: Sequence[Any], truth: Sequence[dict[str, Any]], n_frames: int, dt: float
+) -> tuple[list[float], float]:
+    """Latencies [s] of the online decision at each true boundary (inf if none within 0.1 s
+    of it), and the frame accuracy of the online labels (each decided segment's label on its
+    frames)."""
+    latencies = []
+    for segment in truth[1:]:
+        near = [d for d in decisions if abs(d.t_start - segment["t_start"]) <= 0.1]
+        latencies.append(near[0].decided_at - segment["t_start"] if near else float("inf"))
+    predicted: list[str | None] = [None] * n_frames
+    for i, decision in enumerate(decisions):
+        start = round(decision.t_start / dt)
+        stop = round(decisions[i + 1].t_start / dt) if i + 1 < len(decisions) else n_frames
+        predicted[start:stop] = [decision.label] * (stop - start)
+    expected: list[str | None] = [None] * n_frames
+    for segment in truth:
+        start, stop = round(segment["t_start"] / dt), round(segment["t_end"] / dt) + 1
+        expected[start:stop] = [segment["label"]] * (stop - start)
+    return latencies, frame_accuracy(predicted, expected)

@@ -127,17 +127,35 @@ def _speed_rise(context: IdentificationContext, edge: int = 0) -> tuple[np.ndarr
 
 
 def detect_boundaries(
-    context: IdentificationContext, settings: SegmentationSettings | None = None
+    context: IdentificationContext,
+    settings: SegmentationSettings | None = None,
+    causal: bool = False,
 ) -> np.ndarray:
-    """Frame indices where a new stack instance starts (the speed-rise peaks; module doc)."""
+    """Frame indices where a new stack instance starts (the speed-rise peaks; module doc).
+
+    ``causal``: judge each peak against the largest rise seen *so far* instead of the whole
+    motion's (what an online tracker can know), and keep peaks in time order.
+    """
     settings = settings or SegmentationSettings()
     edge = max(1, round(settings.min_duration / context.dt))
     rise, floor = _speed_rise(context, edge)
     if rise.size == 0 or np.max(rise) <= 0:
         return np.zeros(0, dtype=int)
-    height = max(settings.noise_factor * floor, settings.relative_height * float(np.max(rise)))
-    peaks, _ = find_peaks(rise, height=height, distance=edge)
-    return peaks[(peaks >= edge) & (peaks <= len(rise) - edge)]
+    noise = settings.noise_factor * floor
+    if not causal:
+        height = max(noise, settings.relative_height * float(np.max(rise)))
+        peaks, _ = find_peaks(rise, height=height, distance=edge)
+        return peaks[(peaks >= edge) & (peaks <= len(rise) - edge)]
+    candidates, _ = find_peaks(rise, height=noise)
+    running = np.maximum.accumulate(rise)
+    kept: list[int] = []
+    for peak in candidates:
+        if peak < edge or rise[peak] < settings.relative_height * running[peak]:
+            continue
+        if kept and peak - kept[-1] < edge:
+            continue  # already decided: an online tracker cannot take a boundary back
+        kept.append(int(peak))
+    return np.array(kept, dtype=int)
 
 
 def _root_frame(context: IdentificationContext, frame: int) -> tuple[np.ndarray, np.ndarray]:
@@ -238,3 +256,56 @@ def segmentation_to_json(segmentation: Segmentation) -> dict[str, Any]:
     if segmentation.transitions is not None:
         document["transitions"] = segmentation.transitions.tolist()
     return document
+
+
+@dataclass(frozen=True)
+class OnlineDecision:
+    """A label decided online for a segment: from the frames up to ``decided_at`` [s] only."""
+
+    t_start: float
+    decided_at: float
+    label: str
+    probability: float
+
+
+def online_decisions(
+    model: Any,
+    motion: Motion,
+    delay: float = 0.2,
+    settings: SegmentationSettings | None = None,
+    context: IdentificationContext | None = None,
+) -> list[OnlineDecision]:
+    """Causal labelling: each segment is labelled ``delay`` [s] after its boundary.
+
+    The segment's features come from identifying only its first ``delay`` seconds (the fitted
+    targets extrapolate the decays), and the label from the sequence model's forward filter
+    over the segments decided so far. The velocity filter looks half a window ahead, so a
+    decision is made at boundary + delay + half a window; that is ``decided_at``.
+    """
+    settings = settings or SegmentationSettings()
+    context = context or prepare_identification(motion, settings=settings.identification)
+    model.check_effectors(context.library)
+    half_window = (context.velocity.window // 2) * motion.dt
+    span = max(round(delay / motion.dt), 2 * context.velocity.window)
+    starts = [0, *detect_boundaries(context, settings, causal=True).tolist()]
+    features = []
+    decisions = []
+    for i, start in enumerate(starts):
+        stop = min(start + span, motion.n_frames)
+        following = starts[i + 1] if i + 1 < len(starts) else motion.n_frames
+        stop = min(stop, following)
+        if stop - start < 2 * context.velocity.window:
+            continue
+        stack = identify_window(context, start, stop, contacts=motion.contacts)
+        features.append(segment_features(context, stack, start, stop, model.effectors))
+        posterior = model.filter(np.array(features))[-1]
+        k = int(np.argmax(posterior))
+        decisions.append(
+            OnlineDecision(
+                t_start=start * motion.dt,
+                decided_at=(stop - 1) * motion.dt + half_window,
+                label=model.labels[k],
+                probability=float(posterior[k]),
+            )
+        )
+    return decisions

@@ -106,6 +106,10 @@ class SequenceModel:
                 f"{list(segmentation.effectors)}"
             )
 
+    def check_effectors(self, library: Any) -> None:
+        """Raise UnknownTaskError unless every effector is a candidate of ``library``."""
+        library.check(list(self.effectors))
+
     def log_emissions(self, features: np.ndarray) -> np.ndarray:
         """log N(x | μ_s, diag σ²_s): ``(n, N)`` for features ``(n, d)``."""
         diff = features[:, None, :] - self.means[None]

@@ -250,3 +250,54 @@ def test_shipped_model_on_20_held_out_motions() -> None:
         f"boundary F1 {np.mean(f1s):.4f}, max |P - P_true| {error:.3f}"
     )
     assert np.mean(accuracies) >= 0.95 and np.mean(edits) >= 95 and np.mean(f1s) >= 0.9
+
+
+@pytest.mark.parametrize("seed", TEST_SEEDS)
+def test_online_labels_are_decided_within_0_3_s(boxing, seed: int) -> None:
+    from sotseq.evaluation import online_figures
+    from sotseq.segmentation import online_decisions
+
+    motion, _ = boxing[seed]
+    model = load_model(resolve_model("boxing-talos"))
+    decisions = online_decisions(model, motion)
+    latencies, accuracy = online_figures(
+        decisions, motion.truth["segments"], motion.n_frames, motion.dt
+    )
+    print(f"seed {seed}: latencies {np.round(latencies, 3)}, online frame accuracy {accuracy:.3f}")
+    assert np.mean(np.array(latencies) <= 0.3) >= 0.9
+    assert accuracy >= 0.9
+    assert all(d.decided_at > d.t_start for d in decisions)
+
+
+def test_causal_boundaries_match_offline_ones(boxing) -> None:
+    motion, _ = boxing[1]
+    context = prepare_identification(motion)
+    offline = detect_boundaries(context)
+    online = detect_boundaries(context, causal=True)
+    np.testing.assert_array_equal(online, offline)
+
+
+def test_particle_filter_tracks_instances(boxing) -> None:
+    from sotseq.particle_filter import InstanceParticleFilter
+
+    motion, _ = boxing[1]
+    model = load_model(resolve_model("boxing-talos"))
+    context = prepare_identification(motion)
+    result = InstanceParticleFilter(model, seed=0).track(context)
+    again = InstanceParticleFilter(model, seed=0).track(context)
+    np.testing.assert_array_equal(result.posteriors, again.posteriors)  # seeded
+    np.testing.assert_allclose(result.posteriors.sum(axis=1), 1.0)
+    labels = result.map_labels()
+    expected = frame_truth(motion)
+    accuracy = frame_accuracy(labels, expected)
+    latencies = []
+    for segment in motion.truth["segments"][1:]:
+        first = round(segment["t_start"] / motion.dt)
+        hit = next(
+            (k for k in range(first, motion.n_frames) if labels[k] == segment["label"]), None
+        )
+        latencies.append(np.inf if hit is None else (hit - first) * motion.dt)
+    print(f"particle filter: frame accuracy {accuracy:.3f}, latencies {np.round(latencies, 3)}")
+    # every new instance is picked up fast; holding it is the filter's weak point (README)
+    assert np.mean(np.array(latencies) <= 0.3) >= 0.9
+    assert accuracy >= 0.7
