@@ -8,7 +8,7 @@ switch y₀, gain λ). Between switches the effectors approach the target expone
 so an observation y(t) (the effectors in the root frame) weighs a particle by the Gaussian
 likelihood of y − ŷ with the observation noise. At every frame a particle switches with the
 hazard dt / (mean instance duration): it draws its next instance from the sequence model's
-transition matrix, a target from that instance's emission N(μ_k, σ²_k), takes t₀ = t,
+transition matrix, a target from that instance's emission N(μ_k, Σ_k), takes t₀ = t,
 y₀ = y(t) and a fresh gain. The target is part of the state because instances do not all
 aim at their mean: a particle stuck with the mean would lose, frame after frame, to every
 newly switched one. Resampling is filterpy's systematic resampling when the effective sample
@@ -73,8 +73,9 @@ class InstanceParticleFilter:
         self._started = False
 
     def _targets(self, states: np.ndarray) -> np.ndarray:
-        means, variances = self.model.means[states], self.model.variances[states]
-        return means + np.sqrt(variances) * self.rng.standard_normal(means.shape)
+        means = self.model.means[states]
+        chol = np.linalg.cholesky(self.model.covariances[states])
+        return means + (chol @ self.rng.standard_normal(means.shape)[..., None])[..., 0]
 
     def _start(self, t: float, y: np.ndarray) -> None:
         self.state = self.rng.choice(self.model.n_states, size=self.n, p=self.model.startprob)

@@ -2,11 +2,13 @@
 
 Each segment of a motion (:mod:`sotseq.segmentation`) is an observation: its feature vector
 (where the effectors are sent, in the body frame). States are stack instances (guard, jab…);
-emissions are diagonal Gaussians; the transition matrix and start probabilities are what the
+emissions are full-covariance Gaussians (the coordinates of a target are correlated — a
+punch that reaches further also turns the torso — and diagonal emissions make EM merge the
+right-hand instances); the transition matrix and start probabilities are what the
 paper's §V-B asks to learn. Training is
 
 - supervised, from labelled demonstrations: each detected segment takes the label of the truth
-  segment it overlaps most; means, variances, transitions and start probabilities are counted
+  segment it overlaps most; means, covariances, transitions and start probabilities are counted
   (rows without data become uniform; no pseudo-counts bias the learned probabilities);
 - unsupervised, by EM (``GaussianHMM.fit``) with several seeded restarts, the best likelihood
   kept; states are named ``s0…``. Known hmmlearn traps are handled: EM starts from a dense
@@ -40,7 +42,7 @@ from sotseq.segmentation import Segmentation
 logger = logging.getLogger(__name__)
 
 SEQUENCE_MODEL_SCHEMA = "sotseq/sequence-model/v1"
-VARIANCE_FLOOR = 1e-5  # [m²] no state is narrower than 3 mm
+VARIANCE_FLOOR = 1e-5  # [m²] added to every covariance's diagonal: no state narrower than 3 mm
 
 
 class ModelFileError(SotseqError):
@@ -60,7 +62,7 @@ class SequenceModel:
         effectors: the candidates whose targets make the features.
         labels: state names, ``(N,)``.
         startprob: ``(N,)``; transmat: ``(N, N)`` row-stochastic.
-        means, variances: ``(N, d)`` Gaussian emissions [m, m²].
+        means: ``(N, d)`` [m]; covariances: ``(N, d, d)`` [m²] Gaussian emissions.
         supervised: whether states come from labels.
         segmentation: the segmentation settings it was trained with (min_duration, window).
         metadata: free-form provenance (demonstrations, seeds, command).
@@ -72,7 +74,7 @@ class SequenceModel:
     startprob: np.ndarray
     transmat: np.ndarray
     means: np.ndarray
-    variances: np.ndarray
+    covariances: np.ndarray
     supervised: bool
     segmentation: dict[str, float] = field(default_factory=dict)
     metadata: dict[str, Any] = field(default_factory=dict)
@@ -86,12 +88,12 @@ class SequenceModel:
 
     def _hmm(self) -> GaussianHMM:
         hmm = GaussianHMM(
-            n_components=self.n_states, covariance_type="diag", init_params="", params=""
+            n_components=self.n_states, covariance_type="full", init_params="", params=""
         )
         hmm.startprob_ = self.startprob
         hmm.transmat_ = self.transmat
         hmm.means_ = self.means
-        hmm.covars_ = self.variances
+        hmm.covars_ = self.covariances
         return hmm
 
     def check(self, segmentation: Segmentation) -> None:
@@ -111,11 +113,13 @@ class SequenceModel:
         library.check(list(self.effectors))
 
     def log_emissions(self, features: np.ndarray) -> np.ndarray:
-        """log N(x | μ_s, diag σ²_s): ``(n, N)`` for features ``(n, d)``."""
-        diff = features[:, None, :] - self.means[None]
-        return -0.5 * np.sum(
-            diff * diff / self.variances + np.log(2 * np.pi * self.variances), axis=-1
-        )
+        """log N(x | μ_s, Σ_s): ``(n, N)`` for features ``(n, d)``."""
+        chol = np.linalg.cholesky(self.covariances)  # (N, d, d)
+        diff = features[:, None, :] - self.means[None]  # (n, N, d)
+        solved = np.linalg.solve(chol[None], diff[..., None])[..., 0]
+        log_det = 2 * np.sum(np.log(np.diagonal(chol, axis1=-2, axis2=-1)), axis=-1)
+        d = self.means.shape[1]
+        return -0.5 * (np.sum(solved * solved, axis=-1) + log_det + d * np.log(2 * np.pi))
 
     def decode(self, segmentation: Segmentation) -> Segmentation:
         """Viterbi labels and posterior probabilities for every segment (offline)."""
@@ -162,7 +166,7 @@ class SequenceModel:
             "startprob": self.startprob.tolist(),
             "transmat": self.transmat.tolist(),
             "means": self.means.tolist(),
-            "variances": self.variances.tolist(),
+            "covariances": self.covariances.tolist(),
             "supervised": self.supervised,
             "segmentation": self.segmentation,
             "metadata": self.metadata,
@@ -187,7 +191,7 @@ class SequenceModel:
                 startprob=np.asarray(document["startprob"], dtype=float),
                 transmat=np.asarray(document["transmat"], dtype=float),
                 means=np.asarray(document["means"], dtype=float),
-                variances=np.asarray(document["variances"], dtype=float),
+                covariances=np.asarray(document["covariances"], dtype=float),
                 supervised=bool(document["supervised"]),
                 segmentation=dict(document.get("segmentation", {})),
                 metadata=dict(document.get("metadata", {})),
@@ -214,7 +218,7 @@ def _validate(model: SequenceModel) -> None:
         "startprob": (model.startprob, (n,)),
         "transmat": (model.transmat, (n, n)),
         "means": (model.means, (n, d)),
-        "variances": (model.variances, (n, d)),
+        "covariances": (model.covariances, (n, d, d)),
     }
     for name, (array, shape) in shapes.items():
         if array.shape != shape:
@@ -225,8 +229,9 @@ def _validate(model: SequenceModel) -> None:
         raise ModelFileError("startprob must be non-negative and sum to 1")
     if np.any(model.transmat < 0) or np.any(np.abs(model.transmat.sum(axis=1) - 1) > 1e-6):
         raise ModelFileError("every transmat row must be non-negative and sum to 1")
-    if np.any(model.variances <= 0):
-        raise ModelFileError("variances must be positive")
+    symmetric = np.allclose(model.covariances, np.swapaxes(model.covariances, -1, -2))
+    if not symmetric or np.any(np.linalg.eigvalsh(model.covariances) <= 0):
+        raise ModelFileError("covariances must be symmetric positive definite")
 
 
 def load_model(path: str | os.PathLike[str]) -> SequenceModel:
@@ -284,12 +289,13 @@ def train_supervised(
         for segment, state in zip(segmentation.segments, states, strict=True):
             buckets[state].append(segment.features)
     d = 3 * len(first.effectors)
-    means, variances = np.zeros((n, d)), np.full((n, d), 1.0)
+    means, covariances = np.zeros((n, d)), np.tile(np.eye(d), (n, 1, 1))
     for state, bucket in enumerate(buckets):
         if bucket:
             data = np.array(bucket)
             means[state] = data.mean(axis=0)
-            variances[state] = np.maximum(data.var(axis=0), VARIANCE_FLOOR)
+            spread = np.cov(data.T, bias=True) if len(data) > 1 else np.zeros((d, d))
+            covariances[state] = np.atleast_2d(spread) + VARIANCE_FLOOR * np.eye(d)
         else:
             logger.warning("state %s has no segment", names[state])
     return SequenceModel(
@@ -299,7 +305,7 @@ def train_supervised(
         startprob=_normalise_rows(start),
         transmat=_normalise_rows(counts),
         means=means,
-        variances=variances,
+        covariances=covariances,
         supervised=True,
         metadata=dict(metadata or {}),
     )
@@ -325,7 +331,7 @@ def train_unsupervised(
     for restart in range(restarts):
         hmm = GaussianHMM(
             n_components=n_states,
-            covariance_type="diag",
+            covariance_type="full",
             n_iter=200,
             tol=1e-4,
             min_covar=VARIANCE_FLOOR,
@@ -349,7 +355,7 @@ def train_unsupervised(
         startprob=_normalise_rows(np.maximum(best.startprob_, 0.0)),
         transmat=_normalise_rows(np.maximum(best.transmat_, 0.0)),
         means=np.array(best.means_),
-        variances=np.maximum(np.array([np.diag(c) for c in best.covars_]), VARIANCE_FLOOR),
+        covariances=np.array(best.covars_) + VARIANCE_FLOOR * np.eye(best.means_.shape[1]),
         supervised=False,
         metadata={**(metadata or {}), "log_likelihood": float(best_score)},
     )

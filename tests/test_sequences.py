@@ -142,7 +142,7 @@ def test_hand_built_hmm_filter_and_viterbi() -> None:
         startprob=np.array([1.0, 0.0]),
         transmat=np.array([[0.0, 1.0], [0.5, 0.5]]),
         means=np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]]),
-        variances=np.full((2, 3), 0.25),
+        covariances=np.tile(0.25 * np.eye(3), (2, 1, 1)),
         supervised=True,
     )
     x = np.array([[0.1, 0, 0], [0.6, 0, 0], [0.4, 0, 0]])
@@ -174,7 +174,8 @@ def test_model_round_trip_and_corruption(tmp_path: Path, supervised) -> None:
             "sum to 1",
         ),
         "shape": ({**document, "means": document["means"][:-1]}, "shape"),
-        "nan": ({**document, "variances": [[float("nan")] * 6] * 6}, "NaN"),
+        "nan": ({**document, "covariances": [[[float("nan")] * 6] * 6] * 6}, "NaN"),
+        "not definite": ({**document, "covariances": [[[0.0] * 6] * 6] * 6}, "positive definite"),
         "missing": ({k: v for k, v in document.items() if k != "labels"}, "malformed"),
     }
     for name, (bad, message) in cases.items():
