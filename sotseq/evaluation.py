@@ -187,10 +187,6 @@ def frame_accuracy(predicted: Sequence[str | None], expected: Sequence[str | Non
     return float(np.mean([a == b for a, b in zip(predicted, expected, strict=True)]))
 
 
-def _runs(labels: Sequence[str | None]) -> list[str | None]:
-    return [label for i, label in enumerate(labels) if i == 0 or label != labels[i - 1]]
-
-
 def edit_score(predicted: Sequence[str], expected: Sequence[str]) -> float:
     """Segmental edit score, 100 (1 − Levenshtein / max length), on segment label sequences."""
     a, b = list(predicted), list(expected)

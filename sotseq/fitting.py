@@ -107,10 +107,6 @@ class ExponentialDecayModel:
     def parameter_count(self, dim: int) -> int:
         return 2 * dim + 1
 
-    @staticmethod
-    def _basis(t: np.ndarray, gain: float) -> np.ndarray:
-        return np.column_stack([np.ones_like(t), np.exp(-gain * t)])
-
     def _cost(self, t: np.ndarray, y: np.ndarray, gain: float) -> tuple[float, np.ndarray]:
         """Least squares of y ≈ a + b e^{−λt} for fixed λ (2×2 normal equations, per dim)."""
         e = np.exp(-gain * t)
