@@ -31,6 +31,7 @@ from sotseq.evaluation import (
     match_states,
     matched_transition_error,
     online_figures,
+    truth_frame_labels,
 )
 from sotseq.identification import prepare_identification
 from sotseq.particle_filter import InstanceParticleFilter
@@ -40,11 +41,7 @@ from sotseq.sequence_model import train_supervised, train_unsupervised, truth_la
 
 
 def frame_truth(motion) -> list[str | None]:
-    labels: list[str | None] = [None] * motion.n_frames
-    for segment in motion.truth["segments"]:
-        a, b = round(segment["t_start"] / motion.dt), round(segment["t_end"] / motion.dt)
-        labels[a : b + 1] = [segment["label"]] * (b + 1 - a)
-    return labels
+    return truth_frame_labels(motion.truth["segments"], motion.n_frames, motion.dt)
 
 
 def counted_truth_matrix(motions) -> np.ndarray:

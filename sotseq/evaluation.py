@@ -182,6 +182,17 @@ def evaluate_identification(
     return EvaluationReport(scenario=scenario, noise=noise, results=tuple(results))
 
 
+def truth_frame_labels(
+    segments: Sequence[dict[str, Any]], n_frames: int, dt: float
+) -> list[str | None]:
+    """The label of every frame from truth segments ``[{t_start, t_end, label}]``."""
+    labels: list[str | None] = [None] * n_frames
+    for segment in segments:
+        start, stop = round(segment["t_start"] / dt), round(segment["t_end"] / dt) + 1
+        labels[start:stop] = [segment["label"]] * (stop - start)
+    return labels
+
+
 def frame_accuracy(predicted: Sequence[str | None], expected: Sequence[str | None]) -> float:
     """Share of frames whose label is right."""
     return float(np.mean([a == b for a, b in zip(predicted, expected, strict=True)]))
@@ -290,8 +301,4 @@ def online_figures(
         start = round(decision.t_start / dt)
         stop = round(decisions[i + 1].t_start / dt) if i + 1 < len(decisions) else n_frames
         predicted[start:stop] = [decision.label] * (stop - start)
-    expected: list[str | None] = [None] * n_frames
-    for segment in truth:
-        start, stop = round(segment["t_start"] / dt), round(segment["t_end"] / dt) + 1
-        expected[start:stop] = [segment["label"]] * (stop - start)
-    return latencies, frame_accuracy(predicted, expected)
+    return latencies, frame_accuracy(predicted, truth_frame_labels(truth, n_frames, dt))

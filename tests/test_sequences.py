@@ -16,6 +16,7 @@ from sotseq.evaluation import (
     frame_accuracy,
     match_states,
     matched_transition_error,
+    truth_frame_labels,
 )
 from sotseq.identification import prepare_identification
 from sotseq.motion import make_motion
@@ -99,11 +100,7 @@ def supervised(boxing) -> SequenceModel:
 
 
 def frame_truth(motion) -> list[str | None]:
-    labels: list[str | None] = [None] * motion.n_frames
-    for segment in motion.truth["segments"]:
-        a, b = round(segment["t_start"] / motion.dt), round(segment["t_end"] / motion.dt)
-        labels[a : b + 1] = [segment["label"]] * (b + 1 - a)
-    return labels
+    return truth_frame_labels(motion.truth["segments"], motion.n_frames, motion.dt)
 
 
 @pytest.mark.parametrize("seed", TEST_SEEDS)
