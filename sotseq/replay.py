@@ -66,12 +66,13 @@ def replay_stack(
     joints = slice(robot.root_nq, None)
     joint_rms = float(np.sqrt(np.mean((replayed.q[:, joints] - reference[:, joints]) ** 2)))
     tasks = [library[t.name] for t in stack.tasks]
-    ours = sweep_kinematics(robot, replayed, tasks, jacobians=False)
-    theirs = sweep_kinematics(robot, replayed, tasks, jacobians=False, q=reference)
+    ours = sweep_kinematics(robot, replayed, tasks, jacobians=False).features
+    if stack.sweep is not None:  # the identification's sweep already holds the observed side
+        theirs = {t.name: stack.sweep.features[t.name][start:stop] for t in tasks}
+    else:
+        theirs = sweep_kinematics(robot, replayed, tasks, jacobians=False, q=reference).features
     feature_rms = {
-        t.name: float(
-            np.sqrt(np.mean(np.sum((ours.features[t.name] - theirs.features[t.name]) ** 2, axis=1)))
-        )
+        t.name: float(np.sqrt(np.mean(np.sum((ours[t.name] - theirs[t.name]) ** 2, axis=1))))
         for t in tasks
     }
     return Replay(motion=replayed, joint_rms=joint_rms, feature_rms=feature_rms)
