@@ -10,7 +10,6 @@ import json
 import logging
 import sys
 from collections.abc import Sequence
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -43,7 +42,6 @@ from sotseq.robots import known_robots, load_robot
 from sotseq.scenarios import DEFAULT_NOISE, SCENARIOS, generate
 from sotseq.segmentation import (
     DEFAULT_EFFECTORS,
-    SegmentationSettings,
     segment_motion,
     segmentation_to_json,
 )
@@ -52,10 +50,7 @@ from sotseq.sequence_model import (
     ModelMismatchError,
     load_model,
     resolve_model,
-    train_supervised,
-    train_unsupervised,
-    truth_labels,
-    valid_model_name,
+    train_model,
 )
 
 EXIT_ERROR = 2
@@ -268,38 +263,24 @@ def _cmd_train(args: argparse.Namespace) -> int:
     output = Path(args.output)
     if output.suffix != ".json":
         output = output.with_name(output.name + ".json")
-    if not valid_model_name(output.stem):
-        raise SotseqError(f"invalid model name {output.stem!r}")
     if not args.labels and args.states is None:
         raise SotseqError("unlabelled training needs --states N")
-    effectors = _names(args.effectors) or list(DEFAULT_EFFECTORS)
-    segmentations, labels = [], []
+    motions = [read_motion(path) for path in args.demos]
     with Progress(console=console, transient=True) as progress:
-        bar = progress.add_task("segmenting demonstrations", total=len(args.demos))
-        for path in args.demos:
-            motion = read_motion(path)
-            segmentation = segment_motion(motion, effectors=effectors)
-            if args.labels:
-                if not motion.truth or not motion.truth.get("segments"):
-                    raise SotseqError(f"{path} has no labelled segments (truth) for --labels")
-                labels.append(truth_labels(segmentation, motion.truth))
-            segmentations.append(segmentation)
-            progress.update(bar, advance=1)
-    metadata = {
-        "name": output.stem,
-        "demonstrations": len(args.demos),
-        "segments": sum(len(g.segments) for g in segmentations),
-        "trained_with": "sotseq " + __version__,
-    }
-    if args.labels:
-        model = train_supervised(segmentations, labels, metadata=metadata)
-    else:
-        model = train_unsupervised(segmentations, args.states, seed=args.seed, metadata=metadata)
-    model = replace(model, segmentation={"min_duration": SegmentationSettings().min_duration})
+        bar = progress.add_task("segmenting demonstrations", total=len(motions))
+        model = train_model(
+            motions,
+            output.stem,
+            labelled=args.labels,
+            states=args.states,
+            effectors=_names(args.effectors) or list(DEFAULT_EFFECTORS),
+            seed=args.seed,
+            progress=lambda done: progress.update(bar, completed=done),
+        )
     model.save(output)
     console.print(
         f"wrote {output}: {model.n_states} states {list(model.labels)} from "
-        f"{metadata['segments']} segments of {len(args.demos)} demonstrations",
+        f"{model.metadata['segments']} segments of {len(motions)} demonstrations",
         highlight=False,
     )
     return 0

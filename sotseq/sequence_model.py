@@ -26,7 +26,7 @@ import itertools
 import json
 import logging
 import os
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -37,7 +37,13 @@ from scipy.special import logsumexp
 
 from sotseq.atomic import atomic_write
 from sotseq.errors import SotseqError
-from sotseq.segmentation import Segmentation
+from sotseq.motion import Motion
+from sotseq.segmentation import (
+    DEFAULT_EFFECTORS,
+    Segmentation,
+    SegmentationSettings,
+    segment_motion,
+)
 
 logger = logging.getLogger(__name__)
 
@@ -388,18 +394,88 @@ def valid_model_name(name: str) -> bool:
     return bool(re.fullmatch(r"[A-Za-z0-9_][A-Za-z0-9_.-]{0,63}", name)) and ".." not in name
 
 
+def find_model(name: str, folders: Sequence[Path] | None = None) -> Path:
+    """The file of the model called ``name`` in ``folders`` (default :func:`model_search_path`).
+
+    Only names are accepted, never paths: what the service passes on from its users.
+
+    Raises:
+        ModelFileError: the name is invalid or no folder holds it (the error lists known ones).
+    """
+    folders = model_search_path() if folders is None else list(folders)
+    if not valid_model_name(name) or name.endswith(".json"):
+        raise ModelFileError(f"invalid model name {name!r}")
+    for folder in folders:
+        candidate = folder / f"{name}.json"
+        if candidate.is_file():
+            return candidate
+    known = ", ".join(known_models(folders)) or "none"
+    raise ModelFileError(f"unknown model {name!r}; known: {known}")
+
+
+def known_models(folders: Sequence[Path] | None = None) -> list[str]:
+    """Names of the model files in ``folders`` (default :func:`model_search_path`)."""
+    folders = model_search_path() if folders is None else list(folders)
+    return sorted({p.stem for f in folders if f.is_dir() for p in f.glob("*.json")})
+
+
 def resolve_model(name_or_path: str | os.PathLike[str]) -> Path:
     """The file of a model given by path (``*.json``) or by name on :func:`model_search_path`."""
     text = str(name_or_path)
     if text.endswith(".json") or os.sep in text:
         return Path(text)
-    if not valid_model_name(text):
-        raise ModelFileError(f"invalid model name {text!r}")
-    for folder in model_search_path():
-        candidate = folder / f"{text}.json"
-        if candidate.is_file():
-            return candidate
-    known = sorted(
-        {p.stem for folder in model_search_path() if folder.is_dir() for p in folder.glob("*.json")}
-    )
-    raise ModelFileError(f"unknown model {text!r}; known: {', '.join(known) or 'none'}")
+    return find_model(text)
+
+
+def train_model(
+    motions: Sequence[Motion],
+    name: str,
+    labelled: bool,
+    states: int | None = None,
+    effectors: Sequence[str] = DEFAULT_EFFECTORS,
+    seed: int = 0,
+    progress: Callable[[int], None] | None = None,
+) -> SequenceModel:
+    """Segment demonstrations and train a sequence model on them (what ``sotseq train`` does).
+
+    Args:
+        motions: the demonstrations, all of one robot.
+        name: the model's name (a file stem, :func:`valid_model_name`).
+        labelled: supervised training from each motion's truth segments; otherwise EM with
+            ``states`` states.
+        effectors: candidate names whose targets make the segment features.
+        progress: called with the number of motions segmented so far.
+
+    Raises:
+        SotseqError: invalid name, no motions, missing labels or states, too-short motions.
+    """
+    from sotseq import __version__
+
+    if not valid_model_name(name):
+        raise ModelFileError(f"invalid model name {name!r}")
+    if not motions:
+        raise SotseqError("training needs at least one demonstration")
+    if not labelled and (states is None or states < 1):
+        raise SotseqError("unlabelled training needs a number of states ≥ 1")
+    segmentations, labels = [], []
+    for i, motion in enumerate(motions):
+        segmentation = segment_motion(motion, effectors=effectors)
+        if labelled:
+            if not motion.truth or not motion.truth.get("segments"):
+                raise SotseqError(f"demonstration {i} has no labelled segments (truth)")
+            labels.append(truth_labels(segmentation, motion.truth))
+        segmentations.append(segmentation)
+        if progress is not None:
+            progress(i + 1)
+    metadata = {
+        "name": name,
+        "demonstrations": len(motions),
+        "segments": sum(len(g.segments) for g in segmentations),
+        "trained_with": "sotseq " + __version__,
+    }
+    if labelled:
+        model = train_supervised(segmentations, labels, metadata=metadata)
+    else:
+        assert states is not None
+        model = train_unsupervised(segmentations, states, seed=seed, metadata=metadata)
+    return replace(model, segmentation={"min_duration": SegmentationSettings().min_duration})
