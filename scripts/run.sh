@@ -7,8 +7,9 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 out="${1:-out}"
-. scripts/venv.sh
-"$venv/bin/python" -m pip install --quiet .
+venv="${SOTSEQ_VENV:-.venv}"
+scripts/install.sh "$venv"
+venv="$(cd "$venv" && pwd)"
 mkdir -p "$out"
 "$venv/bin/sotseq" robots
 "$venv/bin/sotseq" simulate reach-task --seed 0 --noisy -o "$out/reach-task.npz"

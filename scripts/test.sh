@@ -3,11 +3,12 @@
 # Usage: ./scripts/test.sh [pytest arguments]      (SOTSEQ_VENV=path picks the venv, default .venv)
 set -euo pipefail
 cd "$(dirname "$0")/.."
-. scripts/venv.sh
-"$venv/bin/python" -m pip install --quiet ".[test]"
+venv="${SOTSEQ_VENV:-.venv}"
+scripts/install.sh "$venv" test  # the install step docker/Dockerfile runs, plus test extras
+venv="$(cd "$venv" && pwd)"
 echo "== ruff"
 "$venv/bin/ruff" check .
-"$venv/bin/ruff" format --check sotseq service tests
+"$venv/bin/ruff" format --check sotseq service tests benchmarks
 echo "== mypy"
 "$venv/bin/mypy"
 echo "== pytest"

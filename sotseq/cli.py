@@ -42,12 +42,10 @@ from sotseq.robots import known_robots, load_robot
 from sotseq.scenarios import DEFAULT_NOISE, SCENARIOS, generate
 from sotseq.segmentation import (
     DEFAULT_EFFECTORS,
-    segment_motion,
     segmentation_to_json,
 )
 from sotseq.sequence_model import (
     DEFAULT_MODEL,
-    ModelMismatchError,
     load_model,
     resolve_model,
     train_model,
@@ -289,13 +287,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
 def _cmd_segment(args: argparse.Namespace) -> int:
     model = load_model(resolve_model(args.model))
     motion = read_motion(args.motion, robot=args.robot)
-    if motion.robot != model.robot:
-        raise ModelMismatchError(
-            f"model {model.name!r} was trained for robot {model.robot!r}, the motion is of "
-            f"{motion.robot!r}"
-        )
     context = prepare_identification(motion)
-    segmentation = model.decode(segment_motion(motion, effectors=model.effectors, context=context))
+    segmentation = model.segment(motion, context)
     table = Table(title=f"{args.motion}: {len(segmentation.segments)} segments ({model.name})")
     for column in ("start [s]", "end [s]", "label", "p", "recognised tasks"):
         table.add_column(column)
@@ -318,6 +311,15 @@ def _cmd_segment(args: argparse.Namespace) -> int:
         truth = (motion.truth or {}).get("segments")
         plot_timeline(segmentation, context.sweep, args.plot, truth=truth, title=str(args.motion))
         console.print(f"wrote {args.plot}", highlight=False)
+    return 0
+
+
+def _cmd_serve(args: argparse.Namespace) -> int:
+    from service.app import run
+    from service.settings import ServiceSettings
+
+    overrides = {"model_dir": args.model_dir} if args.model_dir else {}
+    run(args.host, args.port, ServiceSettings(**overrides))
     return 0
 
 
@@ -403,6 +405,12 @@ def build_parser() -> argparse.ArgumentParser:
     segment.add_argument("-o", "--output", default=None, help="segments JSON file")
     segment.add_argument("--plot", default=None, help="timeline figure")
     segment.set_defaults(run=_cmd_segment)
+
+    serve = commands.add_parser("serve", help="run the REST and WebSocket service (uvicorn)")
+    serve.add_argument("--host", default="127.0.0.1")
+    serve.add_argument("--port", type=int, default=8000)
+    serve.add_argument("--model-dir", default=None, help="trained models (env SOTSEQ_MODEL_DIR)")
+    serve.set_defaults(run=_cmd_serve)
     return parser
 
 

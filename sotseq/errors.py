@@ -68,6 +68,10 @@ class MotionError(SotseqError):
     """A motion (joint trajectory) is malformed: shape, values, timing or joint names."""
 
 
+class MotionTooLongError(MotionError):
+    """A motion has more frames than the caller's limit (the service's ``max_frames``)."""
+
+
 class MotionFileError(MotionError):
     """A motion file cannot be read or written (format, missing fields, corrupt content)."""
 

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from sotseq.errors import MotionError, UnknownJointError
+from sotseq.errors import MotionError, MotionTooLongError, UnknownJointError
 from sotseq.robots import RobotModel
 
 logger = logging.getLogger(__name__)
@@ -193,12 +193,14 @@ def make_motion(
         array = np.asarray(q, dtype=float)
     except (TypeError, ValueError) as exc:
         raise MotionError(f"q must be a numeric (T, nq) array: {exc}") from None
+    if array.size == 0:
+        raise MotionError("the motion is empty: q has no values")
     if array.ndim != 2:
         raise MotionError(f"q must be a 2-D (T, nq) array, got shape {array.shape}")
     if array.shape[0] < 2:
         raise MotionError(f"a motion needs at least 2 frames, got {array.shape[0]}")
     if max_frames is not None and array.shape[0] > max_frames:
-        raise MotionError(f"motion has {array.shape[0]} frames; the limit is {max_frames}")
+        raise MotionTooLongError(f"motion has {array.shape[0]} frames; the limit is {max_frames}")
     if not np.all(np.isfinite(array)):
         row, col = np.argwhere(~np.isfinite(array))[0]
         raise MotionError(f"q contains NaN or infinite values (first at frame {row}, column {col})")

@@ -37,6 +37,7 @@ from scipy.special import logsumexp
 
 from sotseq.atomic import atomic_write
 from sotseq.errors import SotseqError
+from sotseq.identification import IdentificationContext
 from sotseq.motion import Motion
 from sotseq.segmentation import (
     DEFAULT_EFFECTORS,
@@ -147,6 +148,21 @@ class SequenceModel:
             transitions=self.transmat,
             labels=self.labels,
         )
+
+    def segment(self, motion: Motion, context: IdentificationContext | None = None) -> Segmentation:
+        """Segment ``motion`` on this model's effectors and decode it (Viterbi, offline).
+
+        ``context``: the motion's prepared identification, if the caller has it.
+
+        Raises:
+            ModelMismatchError: the motion is of another robot.
+        """
+        if motion.robot != self.robot:
+            raise ModelMismatchError(
+                f"model {self.name!r} was trained for robot {self.robot!r}, the motion is of "
+                f"{motion.robot!r}"
+            )
+        return self.decode(segment_motion(motion, effectors=self.effectors, context=context))
 
     def filter(self, features: np.ndarray) -> np.ndarray:
         """Forward-filtered posteriors ``(n, N)``: row i uses segments 0…i only (online)."""

@@ -17,3 +17,52 @@ def talos() -> RobotModel:
 def reach_motion():
     """reach-task, seed 0, noiseless (3 s at 200 Hz)."""
     return generate("reach-task", seed=0).motion
+
+
+API_KEY = "test-key"
+
+
+@pytest.fixture(scope="session")
+def service(tmp_path_factory):
+    """The real service, served by uvicorn on 127.0.0.1 in a thread, for the whole session.
+
+    Yields ``(base_url, settings)``; the API key is :data:`API_KEY`, models go to a temp dir.
+    """
+    import socket
+    import threading
+    import time
+
+    import httpx
+    import uvicorn
+
+    from service.app import create_app
+    from service.settings import ServiceSettings
+
+    settings = ServiceSettings(
+        model_dir=tmp_path_factory.mktemp("models"),
+        api_key=API_KEY,
+        max_frames=20_000,
+        max_body_bytes=8 * 2**20,
+    )
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    server = uvicorn.Server(
+        uvicorn.Config(create_app(settings), host="127.0.0.1", port=port, log_level="warning")
+    )
+    thread = threading.Thread(target=server.run, daemon=True)
+    thread.start()
+    url = f"http://127.0.0.1:{port}"
+    deadline = time.monotonic() + 30
+    while True:
+        try:
+            if httpx.get(f"{url}/health", timeout=1).status_code == 200:
+                break
+        except httpx.TransportError:
+            pass
+        if time.monotonic() > deadline:
+            raise RuntimeError("the service did not start")
+        time.sleep(0.1)
+    yield url, settings
+    server.should_exit = True
+    thread.join(timeout=10)

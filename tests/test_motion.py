@@ -84,7 +84,7 @@ def _bad_inputs(talos, q):
         "inf": (dict(q=inf, dt=0.005), r"NaN or infinite"),
         "wrong width": (dict(q=q[:, :20], dt=0.005), r"20 columns.*nq = 39"),
         "one frame": (dict(q=q[:1], dt=0.005), r"at least 2 frames, got 1"),
-        "empty": (dict(q=np.zeros((0, 39)), dt=0.005), r"at least 2 frames, got 0"),
+        "empty": (dict(q=np.zeros((0, 39)), dt=0.005), r"the motion is empty"),
         "1-D": (dict(q=q[0], dt=0.005), r"2-D"),
         "dt zero": (dict(q=q, dt=0.0), r"dt must be a positive"),
         "dt negative": (dict(q=q, dt=-0.01), r"dt must be a positive"),

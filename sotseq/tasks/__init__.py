@@ -45,7 +45,7 @@ def build_task(robot: RobotModel, spec: dict[str, Any]) -> Task:
     if not isinstance(spec, dict) or "name" not in spec or "kind" not in spec:
         raise CandidateLibraryError(f"a candidate needs 'name' and 'kind', got {spec!r}")
     kind = spec["kind"]
-    if kind not in TASK_KINDS:
+    if not isinstance(kind, str) or kind not in TASK_KINDS:
         raise UnknownTaskKindError(str(kind), TASK_KINDS)
     cls = TASK_KINDS[kind]
     arguments = {k: v for k, v in spec.items() if k not in ("name", "kind")}
@@ -58,7 +58,7 @@ def build_task(robot: RobotModel, spec: dict[str, Any]) -> Task:
         )
     try:
         return cls(robot, str(spec["name"]), **arguments)
-    except TypeError as exc:
+    except (TypeError, ValueError) as exc:
         raise CandidateLibraryError(f"candidate {spec['name']!r} ({kind}): {exc}") from exc
 
 

@@ -1,0 +1,106 @@
+"""Request and response bodies of the REST API (pydantic; they make the OpenAPI document).
+
+Motions travel as the library's JSON motion document (``sotseq/motion/v1``); stacks and
+segments as the library's documents (``sotseq/stack/v1``, ``sotseq/segments/v1``).
+"""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from sotseq.sequence_model import DEFAULT_MODEL
+
+NAME_PATTERN = r"^[A-Za-z0-9_][A-Za-z0-9_.-]{0,63}$"
+
+
+class MotionIn(BaseModel):
+    """A joint trajectory: ``q`` (T × width) with ``dt`` or ``timestamps``."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    robot: str = Field(default="talos", description="registry name (GET /v1/robots)")
+    dt: float | None = Field(default=None, description="sampling period [s]")
+    timestamps: list[float] | None = Field(default=None, description="frame times [s]")
+    q: list[list[float]] = Field(description="joint values, one row per frame [rad, m]")
+    joint_names: list[str] | None = Field(
+        default=None, description="order of the non-root columns (default: the robot's)"
+    )
+    contacts: list[str] = Field(default_factory=list, description="candidates held in contact")
+    truth: dict[str, Any] | None = Field(
+        default=None, description="labelled segments, for training (as `sotseq simulate` writes)"
+    )
+
+    def document(self) -> dict[str, Any]:
+        return self.model_dump(exclude_none=True)
+
+
+class IdentifyRequest(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    motion: MotionIn
+    library: dict[str, Any] | None = Field(
+        default=None,
+        description="a candidate library document (as GET /v1/robots/{name}/candidates gives); "
+        "default: the robot's",
+    )
+    candidates: list[str] | None = Field(
+        default=None, description="candidate names to consider (default: all of the library)"
+    )
+    window: float = Field(default=0.1, gt=0, le=2.0, description="velocity filter window [s]")
+    noise_std: float | None = Field(default=None, ge=0, le=1.0, description="joint noise σ [rad]")
+
+
+class SegmentRequest(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    motion: MotionIn
+    model: str = Field(default=DEFAULT_MODEL, pattern=NAME_PATTERN)
+
+
+class TrainRequest(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    name: str = Field(pattern=NAME_PATTERN, description="the model's name")
+    demonstrations: list[MotionIn] = Field(min_length=1)
+    labels: bool = Field(default=True, description="supervised, from each demo's truth")
+    states: int | None = Field(default=None, ge=1, le=64, description="for unlabelled training")
+    effectors: list[str] = Field(default_factory=lambda: ["right_hand", "left_hand"])
+    seed: int = Field(default=0, ge=0, le=2**31 - 1)
+
+
+class Health(BaseModel):
+    status: Literal["ok"]
+    version: str
+
+
+class RobotInfo(BaseModel):
+    name: str
+    nq: int
+    nv: int
+    joint_names: list[str]
+    contacts: list[str]
+
+
+class ModelInfo(BaseModel):
+    name: str
+    robot: str
+    labels: list[str]
+    effectors: list[str]
+    supervised: bool
+    shipped: bool
+    metadata: dict[str, Any]
+
+
+class Job(BaseModel):
+    id: str
+    status: Literal["queued", "running", "done", "failed"]
+    model: str
+    progress: float = Field(description="fraction of demonstrations segmented")
+    detail: str | None = None
+    status_url: str
+
+
+class Problem(BaseModel):
+    detail: str
