@@ -19,8 +19,7 @@ FROM base
 ENV PATH=/opt/venv/bin:$PATH \
     PYTHONDONTWRITEBYTECODE=1 \
     PYTHONUNBUFFERED=1 \
-    SOTSEQ_MODEL_DIR=/data/models \
-    SOTSEQ_MODELS=/data/models
+    SOTSEQ_MODEL_DIR=/data/models
 RUN groupadd --system --gid 10001 sotseq \
     && useradd --system --uid 10001 --gid sotseq --create-home --home-dir /home/sotseq \
         --shell /usr/sbin/nologin sotseq \

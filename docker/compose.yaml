@@ -10,8 +10,7 @@ services:
     ports:
       - "8000:8000"
     environment:
-      # No value: passed through from the shell, or left unset so model upload/delete need no
-      # key. (An empty SOTSEQ_API_KEY counts as a key, the empty string, and locks them.)
+      # No value: passed through from the shell; unset or empty, model upload/delete need no key.
       SOTSEQ_API_KEY:
       SOTSEQ_MAX_FRAMES: ${SOTSEQ_MAX_FRAMES:-120000}
     volumes:

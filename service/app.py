@@ -13,6 +13,7 @@ import json
 import logging
 import os
 import secrets
+import threading
 import time
 from collections.abc import Callable
 from contextlib import asynccontextmanager
@@ -23,6 +24,7 @@ import numpy as np
 from fastapi import Depends, FastAPI, Header, HTTPException, Query, Request, WebSocket
 from fastapi.responses import JSONResponse, Response
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
+from threadpoolctl import threadpool_limits
 
 from service.jobs import JobStore
 from service.schemas import (
@@ -135,6 +137,12 @@ def create_app(settings: ServiceSettings | None = None) -> FastAPI:
     model_dir = Path(settings.model_dir)
     folders = [model_dir, MODELS_DIR]
     jobs = JobStore(model_dir / ".jobs", settings.training_workers)
+    # Identifications at once per worker: more only interleave (the GIL, and each one's
+    # (T, nv, nv) arrays evicting the others' from cache) — measured 3× less throughput.
+    compute = threading.BoundedSemaphore(settings.compute_slots)
+    # BLAS threads gain nothing on identification's small matrices (measured: same wall time,
+    # twice the CPU), and steal the cores other requests and workers need.
+    threadpool_limits(limits=settings.blas_threads, user_api="blas")
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> Any:
@@ -222,14 +230,18 @@ def create_app(settings: ServiceSettings | None = None) -> FastAPI:
             library = library.subset(body.candidates)
         library.check(list(motion.contacts))
         identification = IdentificationSettings(window=body.window, noise_std=body.noise_std)
-        return stack_to_json(identify_stack(motion, library, settings=identification))
+        with compute:
+            stack = identify_stack(motion, library, settings=identification)
+        return stack_to_json(stack)
 
     @app.post("/v1/segment", tags=["recognition"], responses=ERRORS)
     def segment(body: SegmentRequest) -> dict[str, Any]:
         """Segment a motion into labelled stack instances (``sotseq/segments/v1``)."""
         model, _ = model_named(body.model)
         motion = motion_of(body.motion.document())
-        return segmentation_to_json(model.segment(motion))
+        with compute:
+            segmentation = model.segment(motion)
+        return segmentation_to_json(segmentation)
 
     def info(name: str, model: SequenceModel, path: Path) -> dict[str, Any]:
         return {

@@ -20,6 +20,9 @@ class ServiceSettings(BaseSettings):
             ``X-API-Key`` header.
         workers: uvicorn worker processes for ``sotseq serve``.
         training_workers: training jobs run at once (the rest wait in the queue).
+        compute_slots: identify/segment requests computed at once per worker (the rest wait);
+            streams are not held back by it.
+        blas_threads: BLAS threads per worker process.
     """
 
     # An empty variable (SOTSEQ_API_KEY= in a compose file) means unset, not an empty key.
@@ -31,3 +34,5 @@ class ServiceSettings(BaseSettings):
     api_key: SecretStr | None = None
     workers: int = Field(default=1, ge=1)
     training_workers: int = Field(default=1, ge=1)
+    compute_slots: int = Field(default=1, ge=1)
+    blas_threads: int = Field(default=1, ge=1)

@@ -22,6 +22,7 @@ from sotseq.candidates import load_candidates
 from sotseq.errors import CandidateLibraryError, SotseqError
 from sotseq.evaluation import evaluate_identification
 from sotseq.identification import (
+    IdentificationContext,
     IdentificationSettings,
     Stack,
     identify_stack,
@@ -30,6 +31,7 @@ from sotseq.identification import (
     stack_to_json,
 )
 from sotseq.kinematics import sweep_kinematics
+from sotseq.motion import Motion
 from sotseq.motion_io import read_motion, write_motion
 from sotseq.plotting import (
     plot_identification,
@@ -42,10 +44,12 @@ from sotseq.robots import known_robots, load_robot
 from sotseq.scenarios import DEFAULT_NOISE, SCENARIOS, generate
 from sotseq.segmentation import (
     DEFAULT_EFFECTORS,
+    online_decisions,
     segmentation_to_json,
 )
 from sotseq.sequence_model import (
     DEFAULT_MODEL,
+    SequenceModel,
     load_model,
     resolve_model,
     train_model,
@@ -311,7 +315,25 @@ def _cmd_segment(args: argparse.Namespace) -> int:
         truth = (motion.truth or {}).get("segments")
         plot_timeline(segmentation, context.sweep, args.plot, truth=truth, title=str(args.motion))
         console.print(f"wrote {args.plot}", highlight=False)
+    if args.online:
+        _print_online(model, motion, context)
     return 0
+
+
+def _print_online(model: SequenceModel, motion: Motion, context: IdentificationContext) -> None:
+    """The causal labels (forward filter), each with the time it was decided."""
+    table = Table(title="online: labels from the frames up to 'decided' only")
+    for column in ("start [s]", "decided [s]", "latency [s]", "label", "p"):
+        table.add_column(column)
+    for decision in online_decisions(model, motion, context=context):
+        table.add_row(
+            f"{decision.t_start:.3f}",
+            f"{decision.decided_at:.3f}",
+            f"{decision.decided_at - decision.t_start:.3f}",
+            decision.label,
+            f"{decision.probability:.2f}",
+        )
+    console.print(table)
 
 
 def _cmd_serve(args: argparse.Namespace) -> int:
@@ -404,6 +426,9 @@ def build_parser() -> argparse.ArgumentParser:
     segment.add_argument("--model", default=DEFAULT_MODEL, help="model name or file")
     segment.add_argument("-o", "--output", default=None, help="segments JSON file")
     segment.add_argument("--plot", default=None, help="timeline figure")
+    segment.add_argument(
+        "--online", action="store_true", help="also label causally (forward filter), with latency"
+    )
     segment.set_defaults(run=_cmd_segment)
 
     serve = commands.add_parser("serve", help="run the REST and WebSocket service (uvicorn)")

@@ -398,9 +398,11 @@ DEFAULT_MODEL = "boxing-talos"
 
 
 def model_search_path() -> list[Path]:
-    """Where model names are looked up: $SOTSEQ_MODELS, ./models, the models shipped inside."""
+    """Where model names are looked up: $SOTSEQ_MODELS (folders), $SOTSEQ_MODEL_DIR (where the
+    service keeps the models it trains), ./models, the models shipped inside."""
     folders = [Path(p) for p in os.environ.get("SOTSEQ_MODELS", "").split(os.pathsep) if p]
-    return [*folders, Path("models"), MODELS_DIR]
+    service = os.environ.get("SOTSEQ_MODEL_DIR")
+    return [*folders, *([Path(service)] if service else []), Path("models"), MODELS_DIR]
 
 
 def valid_model_name(name: str) -> bool:

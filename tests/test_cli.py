@@ -168,8 +168,12 @@ def test_train_and_segment(tmp_path: Path) -> None:
     motion = tmp_path / "test.npz"
     assert run("simulate", "boxing", "--seed", "7", "--noisy", "-o", str(motion)).returncode == 0
     out, figure = tmp_path / "segments.json", tmp_path / "timeline.png"
-    result = run("segment", str(motion), "-o", str(out), "--plot", str(figure))  # shipped model
+    result = run(  # the shipped model
+        "segment", str(motion), "-o", str(out), "--plot", str(figure), "--online"
+    )
     assert result.returncode == 0, result.stderr
+    online = result.stdout[result.stdout.index("online: labels") :]
+    assert online.count("jab") + online.count("uppercut") + online.count("hook") >= 2
     document = json.loads(out.read_text())
     assert document["schema"] == "sotseq/segments/v1" and document["model"] == "boxing-talos"
     truth = read_motion(motion).truth["segments"]

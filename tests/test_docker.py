@@ -190,7 +190,7 @@ def test_compose_builds_the_dockerfile_and_publishes_8000() -> None:
     assert "healthcheck" not in service, "the image's HEALTHCHECK is the one to use"
     volume, target = service["volumes"][0].split(":")[:2]
     assert target == "/data/models" and volume in compose["volumes"]
-    # An empty SOTSEQ_API_KEY is a key (""), which would lock model upload: pass it through.
+    # Passed through from the shell (an empty value means no key; see ServiceSettings).
     assert service["environment"]["SOTSEQ_API_KEY"] is None
     assert "SOTSEQ_MAX_FRAMES" in service["environment"]
 

@@ -1,0 +1,134 @@
+"""Service load and streaming benchmark, over loopback against a real `sotseq serve` process.
+
+1. Load: C concurrent clients each send R ``POST /v1/identify`` requests (a 3 s, 200 Hz
+   reach-task motion, σ = 1e-3 rad); errors, latency p50/p99 and throughput are reported,
+   with the time one identification takes in-process on the same motion for scale.
+2. Stream: a B-second boxing motion replayed at 200 Hz over ``WS /v1/stream``; the server's
+   per-frame processing p50/p99 and the lag of events behind the stream.
+
+Usage: python benchmarks/serving.py [--clients 16] [--requests 50] [--workers 1] [--stream 30]
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import os
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import httpx
+import numpy as np
+
+from service.client import percentile_ms, stream_motion
+from sotseq.identification import identify_stack
+from sotseq.motion_io import motion_to_json
+from sotseq.scenarios import generate
+
+JSON = {"content-type": "application/json"}
+
+
+def _free_port() -> int:
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return int(probe.getsockname()[1])
+
+
+def _serve(port: int, workers: int, folder: str) -> subprocess.Popen[bytes]:
+    sotseq = Path(sys.executable).with_name("sotseq")
+    env = {**os.environ, "SOTSEQ_WORKERS": str(workers), "SOTSEQ_MODEL_DIR": folder}
+    server = subprocess.Popen(
+        [str(sotseq), "serve", "--host", "127.0.0.1", "--port", str(port)],
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        try:
+            if httpx.get(f"http://127.0.0.1:{port}/health", timeout=1).status_code == 200:
+                return server
+        except httpx.TransportError:
+            time.sleep(0.2)
+    server.kill()
+    raise RuntimeError("the service did not start")
+
+
+async def _load(url: str, body: bytes, clients: int, requests: int) -> tuple[list[float], int]:
+    latencies: list[float] = []
+    errors = 0
+
+    async def client() -> None:
+        nonlocal errors
+        async with httpx.AsyncClient(base_url=url, timeout=600) as http:
+            for _ in range(requests):
+                started = time.perf_counter()
+                response = await http.post("/v1/identify", content=body, headers=JSON)
+                latencies.append(time.perf_counter() - started)
+                errors += response.status_code != 200
+
+    await asyncio.gather(*(client() for _ in range(clients)))
+    return latencies, errors
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--clients", type=int, default=16)
+    parser.add_argument("--requests", type=int, default=50, help="per client")
+    parser.add_argument("--workers", type=int, default=1, help="uvicorn worker processes")
+    parser.add_argument("--stream", type=float, default=30.0, help="[s] streamed (0: skip)")
+    args = parser.parse_args()
+
+    motion = generate("reach-task", seed=0, noise=1e-3).motion
+    document = {k: v for k, v in motion_to_json(motion).items() if k != "schema"}
+    body = json.dumps({"motion": document}).encode()  # serialised once: the server is measured
+    identify_stack(motion)  # warm caches
+    started = time.perf_counter()
+    for _ in range(5):
+        identify_stack(motion)
+    in_process = (time.perf_counter() - started) / 5
+
+    port = _free_port()
+    with tempfile.TemporaryDirectory() as folder:
+        server = _serve(port, args.workers, folder)
+        try:
+            url = f"http://127.0.0.1:{port}"
+            asyncio.run(_load(url, body, min(args.clients, 2), 1))  # warm each worker
+            started = time.perf_counter()
+            latencies, errors = asyncio.run(_load(url, body, args.clients, args.requests))
+            wall = time.perf_counter() - started
+            total = args.clients * args.requests
+            print(
+                f"load: {args.clients} clients × {args.requests} identify requests "
+                f"({motion.n_frames} frames each), {args.workers} workers on {os.cpu_count()} "
+                f"cores: {errors} errors of {total}; latency p50 "
+                f"{percentile_ms(latencies, 50):.0f} ms, p99 {percentile_ms(latencies, 99):.0f} "
+                f"ms; {total / wall:.1f} requests/s; "
+                f"one identification in-process {in_process * 1e3:.0f} ms"
+            )
+            if args.stream > 0:
+                boxing = generate("boxing", seed=11, noise=1e-3, duration=args.stream).motion
+                report = stream_motion(url.replace("http://", "ws://"), boxing)
+                timing = report.closed["processing_ms"]
+                labels = sum(e["type"] == "label" for e in report.events)
+                print(
+                    f"stream: {boxing.n_frames} frames at {1 / boxing.dt:.0f} Hz, {labels} "
+                    f"labels, {len(report.errors)} errors; server processing per frame p50 "
+                    f"{timing['p50']:.2f} ms, p99 {timing['p99']:.2f} ms, max "
+                    f"{timing['max']:.0f} ms; events behind the stream p50 "
+                    f"{percentile_ms(report.lags, 50):.0f} ms, p99 "
+                    f"{percentile_ms(report.lags, 99):.0f} ms, "
+                    f"max {np.max(report.lags) * 1e3:.0f} ms"
+                )
+        finally:
+            server.terminate()
+            server.wait(timeout=30)
+
+
+if __name__ == "__main__":
+    main()
