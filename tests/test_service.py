@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import time
+from dataclasses import replace
 
 import httpx
 import numpy as np
@@ -55,11 +56,21 @@ def test_health_robots_candidates(client, talos):
     assert missing.status_code == 404 and "unknown robot 'asimo'" in missing.json()["detail"]
 
 
-def test_identify_matches_library(client, reach_motion):
-    response = client.post("/v1/identify", json={"motion": _body(reach_motion)})
+def _first_punch(boxing):
+    """The boxing motion's first punch: one stack (a whole sequence is not one)."""
+    punch = boxing.truth["segments"][1]
+    start, end = (round(punch[key] / boxing.dt) for key in ("t_start", "t_end"))
+    return replace(boxing, q=boxing.q[start:end], truth=None)
+
+
+@pytest.mark.parametrize("which", ["reach", "boxing"])
+def test_identify_matches_library(client, reach_motion, boxing, which):
+    motion = reach_motion if which == "reach" else _first_punch(boxing)
+    response = client.post("/v1/identify", json={"motion": _body(motion)})
     assert response.status_code == 200, response.text
-    expected = _strip(stack_to_json(identify_stack(reach_motion)))
+    expected = _strip(stack_to_json(identify_stack(motion)))
     answer = response.json()
+    assert answer["tasks"], answer
     assert [t["name"] for t in answer["tasks"]] == [t["name"] for t in expected["tasks"]]
     for got, want in zip(answer["tasks"], expected["tasks"], strict=True):
         np.testing.assert_allclose(got["target"], want["target"], atol=1e-9)
