@@ -35,6 +35,7 @@ from sotseq.motion import Motion
 from sotseq.motion_io import read_motion, write_motion
 from sotseq.plotting import (
     plot_identification,
+    plot_minimum_jerk,
     plot_projection_norms,
     plot_task_trajectories,
     plot_timeline,
@@ -147,7 +148,7 @@ def _print_stack(stack: Stack) -> None:
         "kind",
         "frame",
         "target",
-        "gain [1/s]",
+        "convergence",
         "R²",
         "explained",
         "conf.",
@@ -160,7 +161,7 @@ def _print_stack(stack: Stack) -> None:
             task.kind,
             task.frame or "-",
             _vector(task.target),
-            f"{task.gain:.3f}",
+            task.law,
             f"{task.r2:.4f}",
             f"{task.explained:.1%}",
             f"{task.confidence:.2f}",
@@ -191,6 +192,13 @@ def _cmd_identify(args: argparse.Namespace) -> int:
     if args.plot:
         plot_identification(stack, args.plot, title=str(args.motion))
         console.print(f"wrote {args.plot}", highlight=False)
+        for task in stack.tasks:  # the paper's Figs. 8–9 for human-like reaches
+            if task.model == "minimum-jerk" and task.fit is not None and stack.sweep is not None:
+                path = Path(args.plot)
+                figure = path.with_name(f"{path.stem}.{task.name}.minimum-jerk{path.suffix}")
+                observed = stack.sweep.features[task.name]
+                plot_minimum_jerk(stack.times, observed, task.fit, figure, title=task.name)
+                console.print(f"wrote {figure}", highlight=False)
     if args.replay:
         replay = replay_stack(stack, motion, library)
         write_motion(replay.motion, args.replay)
@@ -302,9 +310,7 @@ def _cmd_segment(args: argparse.Namespace) -> int:
             f"{segment.t_end:.3f}",
             segment.label or "?",
             f"{segment.probability:.2f}" if segment.probability is not None else "-",
-            ", ".join(
-                f"{t.name} → {_vector(t.target)} λ={t.gain:.1f}" for t in segment.stack.tasks
-            ),
+            ", ".join(f"{t.name} → {_vector(t.target)} {t.law}" for t in segment.stack.tasks),
         )
     console.print(table)
     if args.output:

@@ -23,6 +23,8 @@ from sotseq.scenarios import generate
 logger = logging.getLogger(__name__)
 
 POSITION_KINDS = ("frame_position", "com", "relative_position")
+# the task model a recogniser should report for a generator's task (truth "model")
+EXPECTED_MODEL = {"second-order": "second-order", "minimum-jerk": "minimum-jerk"}
 
 
 @dataclass(frozen=True)
@@ -34,7 +36,8 @@ class MotionResult:
     recognised: tuple[str, ...]
     position_errors: tuple[float, ...]  # [m]
     angle_errors: tuple[float, ...]  # [rad] gaze direction and orientations
-    gain_errors: tuple[float, ...]  # relative
+    gain_errors: tuple[float, ...]  # relative (λ; for PD stacks kp and kd)
+    models_correct: tuple[bool, ...]  # per recognised true task: the generating model chosen
     replay_feature_rms: float  # [feature units] worst task
     replay_joint_rms: float  # [rad]
     confidence: float
@@ -86,6 +89,11 @@ class EvaluationReport:
         return float(np.median(values)) if values.size else float("nan")
 
     @property
+    def model_choice_accuracy(self) -> float:
+        values = self._all("models_correct")
+        return float(np.mean(values)) if values.size else float("nan")
+
+    @property
     def median_replay_feature_rms(self) -> float:
         return float(np.median([r.replay_feature_rms for r in self.results]))
 
@@ -104,6 +112,10 @@ class EvaluationReport:
             "median_target_error_m": self.median_position_error,
             "median_angle_error_rad": self.median_angle_error,
             "median_relative_gain_error": self.median_gain_error,
+            "max_relative_gain_error": float(np.max(self._all("gain_errors")))
+            if self._all("gain_errors").size
+            else float("nan"),
+            "model_choice_accuracy": self.model_choice_accuracy,
             "median_replay_feature_rms": self.median_replay_feature_rms,
             "median_replay_joint_rms_rad": self.median_replay_joint_rms,
             "mean_identify_seconds": float(np.mean([r.identify_seconds for r in self.results])),
@@ -120,7 +132,7 @@ def compare(
 ) -> MotionResult:
     """Compare a recognised stack with the truth of a single-segment scenario."""
     tasks = {t["name"]: t for t in truth["segments"][0]["tasks"] if not t["held"]}
-    positions, angles, gains = [], [], []
+    positions, angles, gains, models = [], [], [], []
     for recognised in stack.tasks:
         if recognised.name not in tasks:
             continue
@@ -137,7 +149,13 @@ def compare(
             positions.append(float(np.linalg.norm(recognised.target - target)))
         else:
             angles.append(float(np.linalg.norm(recognised.target - target)))
-        gains.append(abs(recognised.gain / expected["gain"] - 1.0))
+        model = EXPECTED_MODEL.get(expected.get("model", "exponential"), "exponential")
+        models.append(recognised.model == model)
+        if model == "second-order" and recognised.model == model:
+            for key in ("kp", "kd"):
+                gains.append(abs(recognised.parameters[key] / expected[key] - 1.0))
+        elif model == "exponential" and recognised.model == model:
+            gains.append(abs(recognised.gain / expected["gain"] - 1.0))
     return MotionResult(
         seed=seed,
         truth=tuple(sorted(tasks)),
@@ -145,6 +163,7 @@ def compare(
         position_errors=tuple(positions),
         angle_errors=tuple(angles),
         gain_errors=tuple(gains),
+        models_correct=tuple(models),
         replay_feature_rms=replay_feature_rms,
         replay_joint_rms=replay_joint_rms,
         confidence=stack.confidence,
@@ -170,7 +189,7 @@ def evaluate_identification(
         stack = identify_stack(motion, settings=settings)
         seconds = time.perf_counter() - start
         feature_rms = joint_rms = float("nan")
-        if replay and stack.tasks:
+        if replay and stack.tasks and all(t.model == "exponential" for t in stack.tasks):
             replayed = replay_stack(stack, motion)
             feature_rms = max(replayed.feature_rms.values())
             joint_rms = replayed.joint_rms

@@ -45,6 +45,8 @@ class TaskFit:
         amplitude_rms: RMS of the trajectory about its mean (same units).
         r2: coefficient of determination 1 − SS_res/SS_tot (nan without motion).
         parameters: the model's own parameter vector.
+        details: the model's named parameters (second-order: kp, kd, zeta; minimum-jerk:
+            t0…t3, K1…K3).
     """
 
     model: str
@@ -55,6 +57,7 @@ class TaskFit:
     amplitude_rms: float
     r2: float
     parameters: np.ndarray = field(repr=False)
+    details: dict[str, float] = field(default_factory=dict)
 
     @property
     def relative_residual(self) -> float:
@@ -205,7 +208,329 @@ class ExponentialDecayModel:
         return fit.target + (fit.start - fit.target) * decay
 
 
-TASK_MODELS: dict[str, TaskModel] = {"exponential": ExponentialDecayModel()}
+def _linear_fit(basis: np.ndarray, y: np.ndarray) -> tuple[float, np.ndarray]:
+    """Least squares of y ``(T, d)`` on the columns of ``basis`` ``(T, m)``: (SS_res, coefs)."""
+    coefficients, *_ = np.linalg.lstsq(basis, y, rcond=None)
+    residual = y - basis @ coefficients
+    return float(np.sum(residual * residual)), coefficients
+
+
+def _prepare(times: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    t = np.asarray(times, dtype=float) - float(times[0])
+    y = np.asarray(values, dtype=float).reshape(len(t), -1)
+    centred = y - y.mean(axis=0)
+    return t, y, float(np.sum(centred * centred))
+
+
+def _still(name: str, y: np.ndarray) -> TaskFit:
+    mean = y.mean(axis=0)
+    return TaskFit(name, mean, float("nan"), mean, 0.0, 0.0, float("nan"), mean)
+
+
+def _fit_result(
+    name: str,
+    y: np.ndarray,
+    cost: float,
+    total: float,
+    target: np.ndarray,
+    gain: float,
+    start: np.ndarray,
+    parameters: np.ndarray,
+    details: dict[str, float],
+) -> TaskFit:
+    n = y.size
+    return TaskFit(
+        model=name,
+        target=target,
+        gain=gain,
+        start=start,
+        residual_rms=float(np.sqrt(cost / n)),
+        amplitude_rms=float(np.sqrt(total / n)),
+        r2=1.0 - cost / total,
+        parameters=parameters,
+        details=details,
+    )
+
+
+class SecondOrderModel:
+    """PD convergence, ë = −k_d ė − k_p e, as torque-level controllers (TSID) produce.
+
+    With ω = √k_p and ζ = k_d / (2ω), one (ω, ζ) per task and per dimension
+
+        s(t) = s* + e^{−ζωt} (A cos ω_d t + B sin ω_d t)      ζ < 1,  ω_d = ω√(1 − ζ²)
+        s(t) = s* + (A + B t) e^{−ωt}                          ζ = 1 (critically damped)
+        s(t) = s* + A e^{−r₁t} + B e^{−r₂t}                    ζ > 1,  r = ω(ζ ∓ √(ζ² − 1))
+
+    linear in (s*, A, B) for fixed (ω, ζ): the fit is a variable projection over the two
+    scalars, started from the best critically damped ω of a log-grid. Any initial velocity is
+    allowed (a new target reached in motion). ``gain`` is ω; ``details`` holds k_p and k_d.
+    """
+
+    name = "second-order"
+
+    def parameter_count(self, dim: int) -> int:
+        return 3 * dim + 2
+
+    @staticmethod
+    def basis(t: np.ndarray, omega: float, zeta: float) -> np.ndarray:
+        ones = np.ones_like(t)
+        if abs(zeta - 1.0) < 1e-6:
+            decay = np.exp(-omega * t)
+            return np.column_stack([ones, decay, t * decay])
+        if zeta < 1.0:
+            damped = omega * np.sqrt(1.0 - zeta * zeta)
+            decay = np.exp(-zeta * omega * t)
+            return np.column_stack([ones, decay * np.cos(damped * t), decay * np.sin(damped * t)])
+        root = omega * np.sqrt(zeta * zeta - 1.0)
+        return np.column_stack(
+            [ones, np.exp(-(zeta * omega - root) * t), np.exp(-(zeta * omega + root) * t)]
+        )
+
+    def fit(self, times: np.ndarray, values: np.ndarray) -> TaskFit:
+        from scipy.optimize import minimize
+
+        t, y, total = _prepare(times, values)
+        if total <= 1e-24 * y.size or len(t) < 6:
+            return _still(self.name, y)
+        duration = max(float(t[-1]), 1e-9)
+
+        def cost(x: np.ndarray) -> float:
+            omega, zeta = float(np.exp(x[0])), float(np.clip(x[1], 0.05, 5.0))
+            return _linear_fit(self.basis(t, omega, zeta), y)[0]
+
+        grid = np.geomspace(MIN_GAIN_DURATIONS / duration, MAX_GAIN, GRID_POINTS)
+        critical = [cost(np.array([np.log(w), 1.0])) for w in grid]
+        best = float(np.log(grid[int(np.argmin(critical))]))
+        result = minimize(
+            cost,
+            np.array([best, 1.0]),
+            method="Nelder-Mead",
+            options={"xatol": 1e-5, "fatol": 1e-12 * total, "maxiter": 400},
+        )
+        x = result.x if result.fun <= min(critical) else np.array([best, 1.0])
+        omega, zeta = float(np.exp(x[0])), float(np.clip(x[1], 0.05, 5.0))
+        residual, coefficients = _linear_fit(self.basis(t, omega, zeta), y)
+        target = coefficients[0]
+        return _fit_result(
+            self.name,
+            y,
+            residual,
+            total,
+            target,
+            omega,
+            target + coefficients[1],
+            np.concatenate([[omega, zeta], coefficients.ravel()]),
+            {"kp": omega * omega, "kd": 2.0 * zeta * omega, "zeta": zeta},
+        )
+
+    def predict(self, fit: TaskFit, times: np.ndarray) -> np.ndarray:
+        t = np.asarray(times, dtype=float) - float(times[0])
+        omega, zeta = fit.parameters[:2]
+        coefficients = fit.parameters[2:].reshape(3, -1)
+        return self.basis(t, float(omega), float(zeta)) @ coefficients
+
+
+def minimum_jerk_profile(
+    t: np.ndarray, t0: float, t1: float, t2: float, ratio: float
+) -> tuple[np.ndarray, dict[str, float]]:
+    """Progress u(t) of the paper's four-stage jerk (eq. 10) from rest, scaled to end at 1.
+
+    Jerk K₁ on [t0, t0+t1], K₂ = ratio·K₁ on the next t2, K₃ on the next t3, 0 after; t3 and
+    K₃ solve zero velocity and acceleration at the end (the paper's two equations). Returns
+    u ``(T,)`` and the stage durations and jerks (per unit of the displacement) — or raises
+    ValueError when (t1, t2, ratio) admit no such stop.
+    """
+    jerk1, jerk2 = 1.0, ratio
+    acceleration2 = jerk1 * t1 + jerk2 * t2
+    velocity2 = jerk1 * t1 * t1 / 2 + jerk1 * t1 * t2 + jerk2 * t2 * t2 / 2
+    if not (acceleration2 < 0 < velocity2):
+        raise ValueError("these stages do not end at rest")
+    t3 = -2.0 * velocity2 / acceleration2
+    jerk3 = -acceleration2 / t3
+    edges = np.array([0.0, t1, t1 + t2, t1 + t2 + t3])
+    jerks = np.array([jerk1, jerk2, jerk3])
+    # position, velocity, acceleration at the start of each stage
+    state = [np.zeros(3)]
+    for k in range(3):
+        p, v, a = state[-1]
+        h = edges[k + 1] - edges[k]
+        state.append(
+            np.array(
+                [
+                    p + v * h + a * h * h / 2 + jerks[k] * h**3 / 6,
+                    v + a * h + jerks[k] * h * h / 2,
+                    a + jerks[k] * h,
+                ]
+            )
+        )
+    total = state[-1][0]
+    tau = np.clip(np.asarray(t, dtype=float) - t0, 0.0, edges[-1])
+    stage = np.clip(np.searchsorted(edges, tau, side="right") - 1, 0, 2)
+    h = tau - edges[stage]
+    start = np.array(state[:3])[stage]
+    u = start[:, 0] + start[:, 1] * h + start[:, 2] * h * h / 2 + jerks[stage] * h**3 / 6
+    details = {
+        "t0": t0,
+        "t1": t1,
+        "t2": t2,
+        "t3": float(t3),
+        "K1": float(1.0 / total),
+        "K2": float(ratio / total),
+        "K3": float(jerk3 / total),
+    }
+    return u / total, details
+
+
+class MinimumJerkModel:
+    """Point-to-point motion with the paper's four-stage jerk (eqs. 10–11), human-like.
+
+    s(t) = s₀ + (s* − s₀) u(t), u the :func:`minimum_jerk_profile` from rest at t0 to rest at
+    t0 + t1 + t2 + t3. The paper fits x = [t1, t2, K1, K2] with a penalty K1² + K2² keeping
+    the jerks reasonable; here the displacement s* − s₀ is a linear parameter (variable
+    projection) and the jerk scale follows from it, so the shape parameters are (t0, t1, t2,
+    K2/K1) only, with no penalty to tune. First guess: onset and end where the speed along the
+    displacement crosses 5 % of its peak, stages in the symmetric ratio 1 : 2 : 1.
+    ``gain`` is nan (the model has none); ``details`` holds t0…t3 [s] and K1…K3 [1/s³ per unit
+    of displacement].
+    """
+
+    name = "minimum-jerk"
+
+    def parameter_count(self, dim: int) -> int:
+        return 2 * dim + 4
+
+    @staticmethod
+    def _shape(x: np.ndarray) -> tuple[float, float, float, float]:
+        """(t0, t1, t2, K2/K1) from the unconstrained-ish vector (t0, ln t1, ln t2, f ∈ (0, 1))."""
+        t1, t2 = float(np.exp(x[1])), float(np.exp(x[2]))
+        high, low = -t1 / t2, -(t1 * t1 + 2 * t1 * t2) / (t2 * t2)  # ratio ∈ (low, high)
+        return float(x[0]), t1, t2, high + float(x[3]) * (low - high)
+
+    def _guess(self, t: np.ndarray, y: np.ndarray) -> tuple[float, float]:
+        direction = y[-1] - y[0]
+        norm = float(np.linalg.norm(direction))
+        path = (y - y[0]) @ (direction / norm) if norm > 0 else y[:, 0] - y[0, 0]
+        speed = np.abs(np.gradient(path, t))
+        moving = np.flatnonzero(speed > 0.05 * speed.max())
+        start, end = float(t[moving[0]]), float(t[moving[-1]])
+        return start, max(end - start, 4 * (t[1] - t[0]))
+
+    def fit(self, times: np.ndarray, values: np.ndarray) -> TaskFit:
+        from scipy.optimize import least_squares
+
+        t, y, total = _prepare(times, values)
+        if total <= 1e-24 * y.size or len(t) < 8:
+            return _still(self.name, y)
+        step = float(t[1] - t[0])
+
+        def residual(x: np.ndarray) -> np.ndarray:
+            try:
+                u, _ = minimum_jerk_profile(t, *self._shape(x))
+            except ValueError:
+                return np.full(y.size, np.sqrt(total))
+            basis = np.column_stack([np.ones_like(u), u])
+            coefficients, *_ = np.linalg.lstsq(basis, y, rcond=None)
+            return (y - basis @ coefficients).ravel()
+
+        onset, span = self._guess(t, y)
+        lower = np.array([float(t[0]) - span, np.log(step), np.log(step), 0.02])
+        upper = np.array([float(t[-1]), np.log(4 * t[-1] + step), np.log(4 * t[-1] + step), 0.98])
+        best = None
+        for f in (2 / 3, 0.4, 0.85):
+            x0 = np.clip(np.array([onset, np.log(span / 4), np.log(span / 2), f]), lower, upper)
+            result = least_squares(residual, x0, bounds=(lower, upper), x_scale="jac", max_nfev=300)
+            if best is None or result.cost < best.cost:
+                best = result
+        assert best is not None
+        shape = self._shape(best.x)
+        u, details = minimum_jerk_profile(t, *shape)
+        basis = np.column_stack([np.ones_like(u), u])
+        cost, coefficients = _linear_fit(basis, y)
+        start, displacement = coefficients
+        details = {**details, "t0": details["t0"] + float(times[0])}
+        return _fit_result(
+            self.name,
+            y,
+            cost,
+            total,
+            start + displacement,
+            float("nan"),
+            start,
+            np.concatenate([best.x, coefficients.ravel()]),
+            details,
+        )
+
+    def predict(self, fit: TaskFit, times: np.ndarray) -> np.ndarray:
+        t = np.asarray(times, dtype=float) - float(times[0])
+        u, _ = minimum_jerk_profile(t, *self._shape(fit.parameters[:4]))
+        return fit.start + np.outer(u, fit.target - fit.start)
+
+
+def information_criterion(fit: TaskFit, model: TaskModel, samples: int, dim: int) -> float:
+    """BIC of a fit: n ln(SS_res / n) + k ln n, n the *effective* number of samples.
+
+    Smoothed trajectories have correlated residuals; ``samples`` should count independent
+    ones (frames / filter window, times the dimension), or any extra parameter "explains"
+    noise and wins. A floor on SS_res keeps exact fits comparable.
+    """
+    n = max(samples, 2)
+    mean_square = max(fit.residual_rms**2, 1e-18 * max(fit.amplitude_rms**2, 1e-300))
+    return n * np.log(mean_square) + model.parameter_count(dim) * np.log(n)
+
+
+ADEQUATE_CHI = 2.0  # an exponential fit this close to its expected residual is kept as it is
+
+
+class SelectingModel:
+    """Chooses among ``models`` (simplest first) per trajectory: the task model of a candidate.
+
+    The first model (the exponential) is kept when its residual is within ``ADEQUATE_CHI`` of
+    what ``noise`` and the model ``tolerance`` explain — the common case on robots, at the
+    cost of one fit. Otherwise every model is fitted and the lowest
+    :func:`information_criterion` wins, so a richer model must earn its parameters.
+    ``correlation``: frames per independent sample (the velocity filter window).
+    """
+
+    name = "auto"
+
+    def __init__(self, models: list[TaskModel], correlation: float = 1.0) -> None:
+        self.models = models
+        self.correlation = max(correlation, 1.0)
+
+    def parameter_count(self, dim: int) -> int:
+        return max(m.parameter_count(dim) for m in self.models)
+
+    def fit(
+        self,
+        times: np.ndarray,
+        values: np.ndarray,
+        noise: float | None = None,
+        tolerance: float = 0.01,
+    ) -> TaskFit:
+        y = np.asarray(values, dtype=float).reshape(len(times), -1)
+        first = self.models[0].fit(times, y)
+        if first.amplitude_rms == 0:
+            return first
+        if noise is not None:
+            expected = np.hypot(noise, tolerance * first.amplitude_rms)
+            if expected > 0 and first.residual_rms <= ADEQUATE_CHI * expected:
+                return first
+        samples = round(y.size / self.correlation)
+        scored = [(information_criterion(first, self.models[0], samples, y.shape[1]), first)]
+        for model in self.models[1:]:
+            fit = model.fit(times, y)
+            scored.append((information_criterion(fit, model, samples, y.shape[1]), fit))
+        return min(scored, key=lambda pair: pair[0])[1]
+
+    def predict(self, fit: TaskFit, times: np.ndarray) -> np.ndarray:
+        return TASK_MODELS[fit.model].predict(fit, times)
+
+
+TASK_MODELS: dict[str, TaskModel] = {
+    "exponential": ExponentialDecayModel(),
+    "second-order": SecondOrderModel(),
+    "minimum-jerk": MinimumJerkModel(),
+}
 
 
 def fit_exponential_decay(times: np.ndarray, values: np.ndarray) -> TaskFit:

@@ -40,7 +40,12 @@ from scipy.signal import savgol_filter
 
 from sotseq.candidates import CandidateLibrary, load_candidates
 from sotseq.errors import MotionError, SotseqError, UnknownTaskError
-from sotseq.fitting import TASK_MODELS, GazeExponentialModel, TaskFit, TaskModel
+from sotseq.fitting import (
+    TASK_MODELS,
+    GazeExponentialModel,
+    TaskFit,
+    TaskModel,
+)
 from sotseq.kinematics import KinematicsSweep, sweep_kinematics
 from sotseq.motion import Motion
 from sotseq.robots import RobotModel, load_robot
@@ -52,6 +57,10 @@ logger = logging.getLogger(__name__)
 
 STACK_SCHEMA = "sotseq/stack/v1"
 MIN_FRAMES = 10  # fewer frames cannot show a decay, whatever the filter
+
+
+AUTO_MODEL = "auto"
+EXPLAINED_ENOUGH = 0.05  # an exponential stack leaving less of the motion than this is kept
 
 
 @dataclass(frozen=True)
@@ -77,7 +86,9 @@ class IdentificationSettings:
         decimate: run the projections on every k-th frame, k = filter window / 5 (the
             filtered velocity has nothing faster); fits always use every frame.
         rcond: relative singular-value cut-off of the batched pseudo-inverses.
-        model: the task model used for fitting.
+        model: the task model: ``auto`` chooses per candidate among :data:`TASK_MODELS`
+            (exponential, second-order, minimum-jerk; :class:`~sotseq.fitting.SelectingModel`),
+            or one of them by name.
         seed: seed of the noise-floor draws.
     """
 
@@ -93,7 +104,7 @@ class IdentificationSettings:
     noise_draws: int = 4
     decimate: bool = True
     rcond: float = 1e-4
-    model: str = "exponential"
+    model: str = "auto"
     seed: int = 0
 
 
@@ -113,6 +124,8 @@ class RecognisedTask:
         confidence: in [0, 1], from the fit quality.
         alternatives: candidates equivalent to it under the constraints (same null space).
         target_direction: for gaze, the unit direction of the target from the head.
+        parameters: the model's named parameters (second-order: kp, kd, zeta; minimum-jerk:
+            t0…t3 [s], K1…K3); empty for the exponential, whose gain says it all.
     """
 
     name: str
@@ -129,7 +142,18 @@ class RecognisedTask:
     confidence: float
     alternatives: tuple[str, ...] = ()
     target_direction: np.ndarray | None = None
+    parameters: dict[str, float] = field(default_factory=dict)
     fit: TaskFit | None = field(default=None, repr=False, compare=False)
+
+    @property
+    def law(self) -> str:
+        """The fitted convergence law in a few words (λ, PD gains, or minimum-jerk timing)."""
+        if self.model == "second-order":
+            return f"PD kp={self.parameters['kp']:.1f} kd={self.parameters['kd']:.1f}"
+        if self.model == "minimum-jerk":
+            duration = sum(self.parameters[k] for k in ("t1", "t2", "t3"))
+            return f"min-jerk from {self.parameters['t0']:.2f} s over {duration:.2f} s"
+        return f"λ={self.gain:.2f}/s"
 
 
 @dataclass(frozen=True)
@@ -244,8 +268,9 @@ def prepare_identification(
 ) -> IdentificationContext:
     """Velocity estimate and kinematics sweep of a motion, done once for any number of windows."""
     settings = settings or IdentificationSettings()
-    if settings.model not in TASK_MODELS:
-        raise SotseqError(f"unknown task model {settings.model!r}; known: {sorted(TASK_MODELS)}")
+    if settings.model not in TASK_MODELS and settings.model != AUTO_MODEL:
+        known = sorted([*TASK_MODELS, AUTO_MODEL])
+        raise SotseqError(f"unknown task model {settings.model!r}; known: {known}")
     robot = load_robot(motion.robot)
     library = candidates if candidates is not None else load_candidates(robot)
     velocity = estimate_velocity(robot, motion, settings.window, settings.noise_std)
@@ -317,7 +342,7 @@ def _free_directions(remaining: np.ndarray, gram0: np.ndarray, keep: float) -> n
 class _Selection:
     """State of the selection loop over one window ``[start, stop)`` of a context."""
 
-    def __init__(self, context: IdentificationContext, start: int, stop: int) -> None:
+    def __init__(self, context: IdentificationContext, start: int, stop: int, model: str) -> None:
         self.context = context
         self.window = slice(start, stop)
         stride = max(1, context.velocity.window // 5) if context.settings.decimate else 1
@@ -328,7 +353,7 @@ class _Selection:
         self.times = context.sweep.times[self.window]
         self.coarse_times = context.sweep.times[self.coarse]
         self.settings = context.settings
-        self.model: TaskModel = TASK_MODELS[self.settings.model]
+        self.model: TaskModel = TASK_MODELS[model]
         self._fits: dict[tuple[str, int], TaskFit] = {}
         self._grams: dict[str, np.ndarray] = {}
 
@@ -356,7 +381,7 @@ class _Selection:
         if key not in self._fits:
             values = self.feature(name)
             if isinstance(task, GazeTask):
-                first = self.model.fit(self.times, _gaze_chart(values))
+                first = TASK_MODELS["exponential"].fit(self.times, _gaze_chart(values))
                 extras = self.context.sweep.extras[name]
                 fit = GazeExponentialModel().fit(
                     self.times,
@@ -437,6 +462,7 @@ def _stack_json_task(task: RecognisedTask) -> dict[str, Any]:
         "explained": float(task.explained),
         "confidence": float(task.confidence),
         "alternatives": list(task.alternatives),
+        "parameters": {k: float(v) for k, v in task.parameters.items()},
     }
     if task.other_frame is not None:
         document["other_frame"] = task.other_frame
@@ -531,6 +557,7 @@ def _recognised(
         confidence=float(np.clip(1.5 - 0.5 * chi, 0.0, 1.0) * np.clip(fit.r2, 0.0, 1.0)),
         alternatives=alternatives,
         target_direction=direction,
+        parameters=dict(fit.details),
         fit=fit,
     )
 
@@ -575,12 +602,39 @@ def identify_window(
 ) -> Stack:
     """Identify the stack of tasks on frames ``[start, stop)`` of a prepared context.
 
+    With ``settings.model = "auto"`` the task model is chosen for the window, as the
+    controller that made it is one: the exponential (velocity-resolved stack, the paper's
+    model) is kept when its stack explains the motion (:data:`EXPLAINED_ENOUGH`, every task
+    fitting); otherwise the minimum-jerk and second-order models are tried too and the stack
+    of highest confidence — the motion explained times the weakest task's fit — wins, the
+    simpler model on ties. Robot logs cost one identification, other motions three.
+
     Args:
         context: from :func:`prepare_identification`.
         start, stop: the frame window.
         contacts: candidate names known to be held contacts (put in the projector first).
         constraints: other candidate names to hold; held features are detected as well.
     """
+    if context.settings.model != AUTO_MODEL:
+        return _identify_with(context, context.settings.model, start, stop, contacts, constraints)
+    first = _identify_with(context, "exponential", start, stop, contacts, constraints)
+    if first.unexplained <= EXPLAINED_ENOUGH and all(t.confidence >= 0.5 for t in first.tasks):
+        return first
+    stacks = [first]
+    for model in ("minimum-jerk", "second-order"):
+        stacks.append(_identify_with(context, model, start, stop, contacts, constraints))
+    return max(stacks, key=lambda stack: stack.confidence)  # the first of equals: simplest
+
+
+def _identify_with(
+    context: IdentificationContext,
+    model: str,
+    start: int,
+    stop: int | None,
+    contacts: Sequence[str],
+    constraints: Sequence[str],
+) -> Stack:
+    """:func:`identify_window` with one task model."""
     stop = context.motion.n_frames if stop is None else stop
     if not 0 <= start < stop <= context.motion.n_frames:
         raise SotseqError(f"window [{start}, {stop}) is not inside the motion's frames")
@@ -593,7 +647,7 @@ def identify_window(
     library, settings = context.library, context.settings
     for name in (*contacts, *constraints):
         library[name]
-    selection = _Selection(context, start, stop)
+    selection = _Selection(context, start, stop, model)
     dt, qdot = selection.dt, selection.qdot
     noise = np.moveaxis(selection.noise, 0, -1)  # (T, nv, draws)
     n_frames, nv = qdot.shape
@@ -784,7 +838,7 @@ def projected_motion_norms(
     motion) for any choice of tasks, with no selection involved.
     """
     context.library.check([*contacts, *tasks])
-    selection = _Selection(context, 0, context.motion.n_frames)
+    selection = _Selection(context, 0, context.motion.n_frames, "exponential")
     _, projector = _constraint_projector(selection, contacts, ())
     norms = [np.linalg.norm((projector @ selection.qdot[..., None])[..., 0], axis=1)]
     for name in tasks:

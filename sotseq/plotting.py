@@ -11,7 +11,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from sotseq.fitting import TASK_MODELS
+from sotseq.fitting import TASK_MODELS, TaskFit
 from sotseq.identification import Stack
 from sotseq.kinematics import KinematicsSweep
 from sotseq.segmentation import Segmentation
@@ -64,21 +64,18 @@ def plot_identification(stack: Stack, path: str | os.PathLike[str], title: str =
     grid = fig.add_gridspec(rows, 2)
     times = stack.times
     sweep = stack.sweep
-    model = TASK_MODELS["exponential"]
     for i, task in enumerate(tasks):
         ax = fig.add_subplot(grid[i // 2, i % 2])
         fit = task.fit
         if sweep is not None and fit is not None and task.kind != "gaze":
             observed = sweep.features[task.name]
-            predicted = model.predict(fit, times)
+            predicted = TASK_MODELS[fit.model].predict(fit, times)
             for d in range(min(observed.shape[1], 3)):
                 ax.plot(times, observed[:, d], ".", ms=1.5, color=f"C{d}", alpha=0.5)
                 ax.plot(times, predicted[:, d], "-", lw=1.2, color=f"C{d}")
         elif sweep is not None and fit is not None:
             ax.plot(times, sweep.features[task.name], ".", ms=1.5)
-        ax.set_title(
-            f"{task.priority}: {task.name}  λ={task.gain:.2f}/s  R²={task.r2:.4f}", fontsize=9
-        )
+        ax.set_title(f"{task.priority}: {task.name}  {task.law}  R²={task.r2:.4f}", fontsize=9)
         ax.grid(alpha=0.3)
     ax = fig.add_subplot(grid[rows - 1, :])
     labels = ["‖q̇‖", "constraints", *(f"− {t.name}" for t in tasks)]
@@ -93,6 +90,40 @@ def plot_identification(stack: Stack, path: str | os.PathLike[str], title: str =
     )
     ax.legend(fontsize=7, ncol=4)
     ax.grid(alpha=0.3)
+    if title:
+        fig.suptitle(title)
+    return _save(fig, path)
+
+
+def plot_minimum_jerk(
+    times: np.ndarray,
+    observed: np.ndarray,
+    fit: TaskFit,
+    path: str | os.PathLike[str],
+    title: str = "",
+) -> Path:
+    """A minimum-jerk fit like the paper's Figs. 8–9: the four-stage jerk it found (top) and
+    the observed trajectory with the fitted one, per coordinate (bottom)."""
+    model = TASK_MODELS["minimum-jerk"]
+    details = fit.details
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+    edges = details["t0"] + np.cumsum([0.0, details["t1"], details["t2"], details["t3"]])
+    jerk = [details["K1"], details["K2"], details["K3"]]
+    top.step([times[0], *edges, times[-1]], [0.0, *jerk, 0.0, 0.0], where="post", color="k")
+    for edge, label in zip(edges[1:], ("t1", "t2", "t3"), strict=True):
+        top.axvline(edge, color="0.7", lw=0.8)
+        top.text(edge, max(jerk), label, fontsize=8)
+    top.set_ylabel("jerk [1/s³ per unit of displacement]")
+    top.grid(alpha=0.3)
+    predicted = model.predict(fit, times)
+    observed = np.asarray(observed).reshape(len(times), -1)
+    for d in range(observed.shape[1]):
+        bottom.plot(times, observed[:, d], ".", ms=2, color=f"C{d}", alpha=0.5, label=f"p*[{d}]")
+        bottom.plot(times, predicted[:, d], "-", lw=1.2, color=f"C{d}", label=f"p_x[{d}]")
+    bottom.set_xlabel("t [s]")
+    bottom.set_title(f"R² = {fit.r2:.4f}", fontsize=9)
+    bottom.legend(fontsize=7, ncol=3)
+    bottom.grid(alpha=0.3)
     if title:
         fig.suptitle(title)
     return _save(fig, path)

@@ -1,0 +1,139 @@
+"""Second-order and minimum-jerk task models, and the choice among models (issue 6).
+
+References are independent of the code under test: the minimum-jerk profile against a
+numerical triple integration of its jerk, PD trajectories from their closed forms, and
+parameters recovered from trajectories synthesised with known ones.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from sotseq.fitting import (
+    TASK_MODELS,
+    MinimumJerkModel,
+    SecondOrderModel,
+    SelectingModel,
+    minimum_jerk_profile,
+)
+
+T = np.arange(601) * 0.005  # 3 s at 200 Hz
+
+
+def _shape_draw(rng: np.random.Generator) -> tuple[float, float, float, float]:
+    """(t0, t1, t2, ratio) of a minimum-jerk reach that ends inside the window."""
+    t1, t2 = rng.uniform(0.15, 0.45), rng.uniform(0.3, 0.8)
+    high, low = -t1 / t2, -(t1 * t1 + 2 * t1 * t2) / (t2 * t2)
+    return rng.uniform(0.1, 0.6), t1, t2, high + rng.uniform(0.3, 0.8) * (low - high)
+
+
+def test_minimum_jerk_profile_is_the_triple_integral_of_its_jerk():
+    t0, t1, t2, ratio = 0.3, 0.25, 0.5, -1.0
+    u, details = minimum_jerk_profile(T, t0, t1, t2, ratio)
+    fine = np.linspace(0.0, 3.0, 300_001)
+    h = fine[1] - fine[0]
+    edges = t0 + np.cumsum([0.0, t1, t2, details["t3"]])
+    jerk = np.select(
+        [(fine >= edges[k]) & (fine < edges[k + 1]) for k in range(3)],
+        [details["K1"], details["K2"], details["K3"]],
+        0.0,
+    )
+    acceleration = np.cumsum(jerk) * h
+    velocity = np.cumsum(acceleration) * h
+    position = np.cumsum(velocity) * h
+    np.testing.assert_allclose(np.interp(T, fine, position), u, atol=2e-4)
+    assert abs(velocity[-1]) < 1e-3 and abs(acceleration[-1]) < 1e-2  # at rest at the end
+    assert u[0] == 0.0 and u[-1] == pytest.approx(1.0)
+    assert np.all(np.diff(u) >= -1e-12)  # point to point, no overshoot
+
+
+def test_minimum_jerk_profile_rejects_stages_that_never_stop():
+    with pytest.raises(ValueError, match="rest"):
+        minimum_jerk_profile(T, 0.0, 0.3, 0.3, -0.5)  # acceleration still ≥ 0 after stage 2
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_minimum_jerk_parameters_recovered_within_one_percent(seed):
+    rng = np.random.default_rng(seed)
+    t0, t1, t2, ratio = _shape_draw(rng)
+    u, truth = minimum_jerk_profile(T, t0, t1, t2, ratio)
+    start = rng.uniform(-0.5, 0.5, 3)
+    target = start + rng.uniform(0.1, 0.3, 3) * rng.choice([-1, 1], 3)
+    fit = MinimumJerkModel().fit(T, start + np.outer(u, target - start))
+    for key in ("t0", "t1", "t2", "t3", "K1", "K2", "K3"):
+        assert fit.details[key] == pytest.approx(truth[key], rel=0.01, abs=1e-3), key
+    np.testing.assert_allclose(fit.target, target, atol=1e-6)
+    assert fit.r2 > 1 - 1e-8
+
+
+@pytest.mark.parametrize(("omega", "zeta"), [(4.0, 1.0), (6.0, 0.6), (3.0, 1.6)])
+def test_second_order_gains_recovered(omega, zeta):
+    """Closed-form PD responses (with an initial velocity) give back kp = ω², kd = 2ζω."""
+    e0, v0 = np.array([0.2, -0.1, 0.05]), np.array([0.3, 0.0, -0.2])
+    if zeta < 1:
+        damped = omega * np.sqrt(1 - zeta * zeta)
+        b = (v0 + zeta * omega * e0) / damped
+        e = np.exp(-zeta * omega * T)[:, None] * (
+            np.outer(np.cos(damped * T), e0) + np.outer(np.sin(damped * T), b)
+        )
+    elif zeta == 1:
+        e = np.exp(-omega * T)[:, None] * (e0 + np.outer(T, v0 + omega * e0))
+    else:
+        root = omega * np.sqrt(zeta * zeta - 1)
+        r1, r2 = zeta * omega - root, zeta * omega + root
+        a = (v0 + r2 * e0) / (r2 - r1)
+        e = np.outer(np.exp(-r1 * T), a) + np.outer(np.exp(-r2 * T), e0 - a)
+    target = np.array([0.5, 0.1, 1.0])
+    fit = SecondOrderModel().fit(T, target + e)
+    assert fit.details["kp"] == pytest.approx(omega * omega, rel=0.01)
+    assert fit.details["kd"] == pytest.approx(2 * zeta * omega, rel=0.01)
+    np.testing.assert_allclose(fit.target, target, atol=1e-6)
+    np.testing.assert_allclose(SecondOrderModel().predict(fit, T), target + e, atol=1e-6)
+
+
+def test_second_order_nests_the_exponential():
+    """An exponential decay is a second-order response with B = 0: both fit it exactly."""
+    y = 1.0 + 0.3 * np.exp(-2.5 * T)[:, None]
+    assert SecondOrderModel().fit(T, y).r2 > 1 - 1e-10
+    assert TASK_MODELS["exponential"].fit(T, y).gain == pytest.approx(2.5, rel=1e-6)
+
+
+def _trajectory(kind: str, rng: np.random.Generator) -> np.ndarray:
+    start = rng.uniform(-0.3, 0.3, 3)
+    target = start + rng.uniform(0.08, 0.25, 3) * rng.choice([-1, 1], 3)
+    if kind == "exponential":
+        progress = 1 - np.exp(-rng.uniform(2.0, 5.0) * T)
+    elif kind == "second-order":
+        omega = rng.uniform(3.0, 7.0)
+        progress = 1 - (1 + omega * T) * np.exp(-omega * T)
+    else:
+        progress, _ = minimum_jerk_profile(T, *_shape_draw(rng))
+    return start + np.outer(progress, target - start)
+
+
+@pytest.mark.parametrize("kind", ["exponential", "second-order", "minimum-jerk"])
+def test_model_choice_on_noisy_trajectories(kind):
+    """The information criterion picks the generating model on ≥ 95 % of 20 draws."""
+    rng = np.random.default_rng({"exponential": 1, "second-order": 2, "minimum-jerk": 3}[kind])
+    chooser = SelectingModel(list(TASK_MODELS.values()))
+    chosen = []
+    for _ in range(20):
+        y = _trajectory(kind, rng)
+        chosen.append(chooser.fit(T, y + rng.normal(0.0, 5e-4, y.shape)).model)
+    assert chosen.count(kind) >= 19, chosen
+
+
+def test_an_adequate_exponential_is_kept_without_fitting_the_others():
+    y = _trajectory("exponential", np.random.default_rng(5))
+    fit = SelectingModel(list(TASK_MODELS.values())).fit(T, y, noise=1e-4)
+    assert fit.model == "exponential"
+
+
+def test_minimum_jerk_figure(tmp_path):
+    from sotseq.plotting import plot_minimum_jerk
+
+    y = _trajectory("minimum-jerk", np.random.default_rng(9))
+    fit = MinimumJerkModel().fit(T, y)
+    path = plot_minimum_jerk(T, y, fit, tmp_path / "fig9.png", title="fig. 9")
+    assert path.read_bytes()[:4] == b"\x89PNG" and path.stat().st_size > 10_000
