@@ -16,10 +16,26 @@ Scenarios (paper §III-B, §IV-B, §V-B):
     A sequence of stack instances (guard, jabs, uppercuts, hook) drawn from the Markov chain
     :data:`BOXING_TRANSITIONS`, with random targets around nominal ones and random durations.
 
+Motions from other controllers (:mod:`sotseq.generators`; issue 6), one segment of 3 s each,
+whose truth records carry ``"model"`` and that model's parameters:
+
+``pd-reach``
+    Second-order stack: feet and CoM held (critically damped, ω = 20 1/s), right hand then left
+    hand, each with k_p ∈ [16, 49] 1/s² and ζ ∈ [0.7, 1.3] (k_d = 2ζ√k_p).
+``qp-right-hand``, ``qp-both-hands``, ``qp-hands-gaze-com``
+    Weighted IK: feet as hard contacts; the hands, gaze and CoM (moved 2–4 cm forward, ±2 cm
+    sideways, height kept) soft with weights in [1, 10] and gains in [2, 4] 1/s; the
+    ``posture`` regulariser (weight 1e-3…1e-2, gain 1–2 1/s) toward the reference posture, from
+    a start whose torso yaw and arms are offset by up to ±0.3 rad.
+``minjerk-reach``
+    The right-hand reach of ``reach-no-task`` on a minimum-jerk profile (t₀ ∈ [0.2, 0.5] s,
+    D ∈ [1.0, 1.8] s, tracked with feed-forward), feet and CoM held.
+
 Every draw is rejected and redrawn when a joint limit became active (the exponential model
-would not hold), so generated motions respect joint limits. Noise, when asked for, is Gaussian
-on the joint coordinates (not on the free-flyer root, which a base estimator provides) and is
-added after the simulation; the truth is that of the noiseless motion.
+would not hold), so generated motions respect joint limits (the weighted IK's velocity limits
+too). Noise, when asked for, is Gaussian on the joint coordinates (not on the free-flyer root,
+which a base estimator provides) and is added after the simulation; the truth is that of the
+noiseless motion.
 """
 
 from __future__ import annotations
@@ -33,6 +49,18 @@ import numpy as np
 from sotseq.candidates import CandidateLibrary, load_candidates
 from sotseq.controller import Simulation, StackEntry, StackOfTasksController, StackPhase
 from sotseq.errors import ScenarioError, UnknownScenarioError
+from sotseq.generators import (
+    HELD_FREQUENCY,
+    AccelerationStackController,
+    GeneratedSimulation,
+    MinimumJerkController,
+    MinimumJerkEntry,
+    Phase,
+    SecondOrderEntry,
+    WeightedEntry,
+    WeightedIKController,
+    posture_regulariser,
+)
 from sotseq.motion import Motion
 from sotseq.robots import RobotModel, load_robot
 from sotseq.tasks import KinematicState
@@ -99,6 +127,9 @@ class _Bench:
         self.robot = robot
         self.library: CandidateLibrary = load_candidates(robot)
         self.controller = StackOfTasksController(robot)
+        self.second_order = AccelerationStackController(robot)
+        self.weighted = WeightedIKController(robot)
+        self.minimum_jerk = MinimumJerkController(robot)
         self.state = KinematicState(robot)
 
     def feature(self, name: str, q: np.ndarray) -> np.ndarray:
@@ -136,11 +167,22 @@ def _stance(robot: RobotModel) -> np.ndarray:
     return q
 
 
+_REACH = np.array([0.33, 0.0, 0.12])  # [m] nominal right-hand offset of a reach: forward, up
+_REACH_JITTER = 0.04  # [m] uniform half-width around it
+
+
+def _hand_target(
+    bench: _Bench, hand: str, offset: np.ndarray, rng: np.random.Generator
+) -> np.ndarray:
+    """A reach target [m]: the hand at the reference posture + ``offset`` ± _REACH_JITTER."""
+    start = bench.feature(hand, bench.robot.reference_posture)
+    return start + (offset + rng.uniform(-_REACH_JITTER, _REACH_JITTER, 3))
+
+
 def _reach(bench: _Bench, rng: np.random.Generator) -> tuple[np.ndarray, float, float]:
     """Right-hand target [m], right-hand gain and left-hand gain [1/s] of a reach draw."""
-    start = bench.feature("right_hand", bench.robot.reference_posture)
-    offset = np.array([0.33, 0.0, 0.12]) + rng.uniform(-0.04, 0.04, 3)
-    return start + offset, float(rng.uniform(2.0, 4.0)), float(rng.uniform(2.0, 4.0))
+    target = _hand_target(bench, "right_hand", _REACH, rng)
+    return target, float(rng.uniform(2.0, 4.0)), float(rng.uniform(2.0, 4.0))
 
 
 def _reach_phases(
@@ -277,13 +319,173 @@ def boxing(bench: _Bench, rng: np.random.Generator, duration: float | None) -> S
     raise ScenarioError(f"no boxing draw within joint limits after {MAX_ATTEMPTS} attempts")
 
 
-Generator = Callable[[_Bench, np.random.Generator, "float | None"], Simulation]
+# --------------------------------------------------------------------------- other controllers
+# Motions the recogniser's model (first-order strict priorities) does not describe exactly
+# (issue 6): second-order stack, weighted IK, minimum-jerk tracking. Each is one segment.
+
+# Reaching up pitches the torso back to its limit (torso_2 ≥ -0.26 rad) once both hands, or a
+# second-order overshoot, are involved, so these scenarios reach forward at the hands' height.
+_LEVEL_RIGHT_REACH = np.array([0.30, 0.0, -0.05])  # [m]
+_LEVEL_LEFT_REACH = np.array([0.15, 0.05, -0.05])  # [m]
+# joints the weighted-IK scenarios start away from the reference posture, so that the posture
+# regulariser has something visible to do (not the torso pitch: the reaches need its range)
+_PERTURBED_JOINTS = (
+    "torso_1_joint",
+    *(f"arm_{side}_{i}_joint" for side in ("left", "right") for i in (1, 2, 3, 4)),
+)
+_PERTURBATION = 0.3  # [rad] uniform half-width of the start offsets
+_PERTURBATION_MARGIN = 0.05  # [rad] kept between a perturbed joint and its limits
+
+
+def _accepted(simulation: GeneratedSimulation) -> GeneratedSimulation | None:
+    """The simulation, or None (redraw) if a joint position or velocity limit became active."""
+    if simulation.saturated.any() or simulation.velocity_saturated.any():
+        logger.debug("draw rejected: a joint limit became active")
+        return None
+    return simulation
+
+
+def pd_reach(
+    bench: _Bench, rng: np.random.Generator, duration: float | None
+) -> GeneratedSimulation:
+    """Second-order stack: feet and CoM held (ω = HELD_FREQUENCY), right then left hand.
+
+    Each hand has k_p ∈ [16, 49] 1/s² (ω ∈ [4, 7] 1/s) and ζ ∈ [0.7, 1.3], k_d = 2ζ√k_p.
+    """
+    q0 = bench.robot.reference_posture
+    held = tuple(
+        SecondOrderEntry.critically_damped(bench.library[n], HELD_FREQUENCY, held=True)
+        for n in ("left_foot", "right_foot", "com")
+    )
+    for _ in range(MAX_ATTEMPTS):
+        hands = []
+        for name, target in (
+            ("right_hand", _hand_target(bench, "right_hand", _LEVEL_RIGHT_REACH, rng)),
+            ("left_hand", _hand_target(bench, "left_hand", _LEVEL_LEFT_REACH, rng)),
+        ):
+            kp, zeta = float(rng.uniform(16.0, 49.0)), float(rng.uniform(0.7, 1.3))
+            hands.append(SecondOrderEntry(bench.library[name], kp, 2 * zeta * np.sqrt(kp), target))
+        phases = [Phase(0.0, (*held, *hands), "pd-reach")]
+        simulation = _accepted(
+            bench.second_order.simulate(
+                phases, duration or 3.0, DT, q0=q0, contacts=("left_foot", "right_foot")
+            )
+        )
+        if simulation is not None:
+            return simulation
+    raise ScenarioError(f"no pd-reach draw within joint limits after {MAX_ATTEMPTS} attempts")
+
+
+def _perturbed_start(bench: _Bench, rng: np.random.Generator) -> np.ndarray:
+    """The reference posture with _PERTURBED_JOINTS offset by up to ±_PERTURBATION [rad]."""
+    q = bench.robot.reference_posture.copy()
+    model = bench.robot.model
+    for name in _PERTURBED_JOINTS:
+        i = model.joints[model.getJointId(name)].idx_q
+        low = model.lowerPositionLimit[i] + _PERTURBATION_MARGIN
+        high = model.upperPositionLimit[i] - _PERTURBATION_MARGIN
+        q[i] = np.clip(q[i] + rng.uniform(-_PERTURBATION, _PERTURBATION), low, high)
+    return q
+
+
+def _weighted_target(
+    bench: _Bench, name: str, q0: np.ndarray, rng: np.random.Generator
+) -> np.ndarray:
+    if name == "right_hand":
+        return _hand_target(bench, "right_hand", _LEVEL_RIGHT_REACH, rng)
+    if name == "left_hand":
+        return _hand_target(bench, "left_hand", _LEVEL_LEFT_REACH, rng)
+    if name == "gaze":
+        centre, half = _SCALE_GAZE
+        return centre + half * rng.uniform(-1, 1, 3)
+    if name == "com":
+        # 2–4 cm forward (the way the reaching hands lean the body; backward, the tasks fight
+        # and the joints run into their limits), ±2 cm sideways, the height kept
+        shift = np.array([rng.uniform(0.02, 0.04), rng.uniform(-0.02, 0.02), 0.0])
+        return bench.feature("com", q0) + shift
+    raise ScenarioError(f"no weighted-IK target draw for {name!r}")
+
+
+def _weighted(
+    names: tuple[str, ...], label: str
+) -> Callable[[_Bench, np.random.Generator, float | None], GeneratedSimulation]:
+    """A weighted-IK scenario: feet as hard contacts, ``names`` soft, the posture regulariser.
+
+    Soft tasks: weight w ∈ [1, 10], gain λ ∈ [2, 4] 1/s; posture: w_p log-uniform in
+    [1e-3, 1e-2], λ_p ∈ [1, 2] 1/s toward the reference posture, from a start with the torso
+    and arms perturbed (:func:`_perturbed_start`).
+    """
+
+    def scenario(
+        bench: _Bench, rng: np.random.Generator, duration: float | None
+    ) -> GeneratedSimulation:
+        contacts = ("left_foot", "right_foot")
+        held = tuple(WeightedEntry(bench.library[n], CONTACT_GAIN, held=True) for n in contacts)
+        for _ in range(MAX_ATTEMPTS):
+            q0 = _perturbed_start(bench, rng)
+            tasks = tuple(
+                WeightedEntry(
+                    bench.library[name],
+                    gain=float(rng.uniform(2.0, 4.0)),
+                    weight=float(rng.uniform(1.0, 10.0)),
+                    target=_weighted_target(bench, name, q0, rng),
+                )
+                for name in names
+            )
+            posture = posture_regulariser(
+                bench.library["posture"],
+                gain=float(rng.uniform(1.0, 2.0)),
+                weight=float(10 ** rng.uniform(-3.0, -2.0)),
+            )
+            phases = [Phase(0.0, (*held, *tasks, posture), label)]
+            simulation = _accepted(
+                bench.weighted.simulate(phases, duration or 3.0, DT, q0=q0, contacts=contacts)
+            )
+            if simulation is not None:
+                return simulation
+        raise ScenarioError(f"no {label} draw within joint limits after {MAX_ATTEMPTS} attempts")
+
+    scenario.__doc__ = f"{label}: weighted IK of {', '.join(names)} and the posture."
+    return scenario
+
+
+def minjerk_reach(
+    bench: _Bench, rng: np.random.Generator, duration: float | None
+) -> GeneratedSimulation:
+    """Right hand on a minimum-jerk profile (t₀ ∈ [0.2, 0.5] s, D ∈ [1.0, 1.8] s), feet+CoM held."""
+    q0 = bench.robot.reference_posture
+    held = bench.held("left_foot", "right_foot", "com", q=q0)
+    for _ in range(MAX_ATTEMPTS):
+        target = _hand_target(bench, "right_hand", _REACH, rng)
+        t0, length = float(rng.uniform(0.2, 0.5)), float(rng.uniform(1.0, 1.8))
+        reach = MinimumJerkEntry(bench.library["right_hand"], target, t0, length)
+        simulation = _accepted(
+            bench.minimum_jerk.simulate(
+                [Phase(0.0, (*held, reach), "minjerk-reach")],
+                duration or 3.0,
+                DT,
+                q0=q0,
+                contacts=("left_foot", "right_foot"),
+            )
+        )
+        if simulation is not None:
+            return simulation
+    raise ScenarioError(f"no minjerk-reach draw within joint limits after {MAX_ATTEMPTS} attempts")
+
+
+AnySimulation = Simulation | GeneratedSimulation
+Generator = Callable[[_Bench, np.random.Generator, "float | None"], AnySimulation]
 
 SCENARIOS: dict[str, Generator] = {
     "reach-no-task": reach_no_task,
     "reach-task": reach_task,
     "scale": scale,
     "boxing": boxing,
+    "pd-reach": pd_reach,
+    "qp-right-hand": _weighted(("right_hand",), "qp-right-hand"),
+    "qp-both-hands": _weighted(("right_hand", "left_hand"), "qp-both-hands"),
+    "qp-hands-gaze-com": _weighted(("right_hand", "left_hand", "gaze", "com"), "qp-hands-gaze-com"),
+    "minjerk-reach": minjerk_reach,
 }
 
 
@@ -293,7 +495,7 @@ def generate(
     noise: float = 0.0,
     robot: str = "talos",
     duration: float | None = None,
-) -> Simulation:
+) -> AnySimulation:
     """One seeded instance of ``scenario``, with Gaussian joint noise σ = ``noise`` [rad].
 
     ``duration`` [s] overrides the scenario's (reach: fixed 3 s; boxing: uniform 6–10 s).
