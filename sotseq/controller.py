@@ -119,6 +119,50 @@ def stack_velocity(
     return qdot
 
 
+class JointLimits:
+    """Position and velocity limits of a robot's bounded joints, and which joints move.
+
+    Attributes:
+        controlled: ``(nv,)`` 1 for velocity coordinates a controller moves, 0 for locked joints.
+        velocity: ``(nv,)`` [rad/s] velocity limit (inf for the root and unbounded joints).
+    """
+
+    def __init__(self, robot: RobotModel) -> None:
+        model = robot.model
+        joints = [model.joints[model.getJointId(n)] for n in robot.joint_names]
+        lower = np.array([model.lowerPositionLimit[j.idx_q] for j in joints])
+        upper = np.array([model.upperPositionLimit[j.idx_q] for j in joints])
+        bounded = (lower > -1e10) & (upper < 1e10) & (upper > lower)
+        self._idx_q = np.array([j.idx_q for j in joints])[bounded]
+        self._idx_v = np.array([j.idx_v for j in joints])[bounded]
+        self._lower = lower[bounded] + LIMIT_MARGIN
+        self._upper = upper[bounded] - LIMIT_MARGIN
+        self.controlled = np.ones(robot.nv)
+        for name in robot.locked_joints:
+            self.controlled[model.joints[model.getJointId(name)].idx_v] = 0.0
+        self.velocity = np.full(robot.nv, np.inf)
+        for joint in joints:
+            limit = float(model.velocityLimit[joint.idx_v])
+            if 0 < limit < 1e10:
+                self.velocity[joint.idx_v] = limit
+
+    @property
+    def count(self) -> int:
+        """Number of position-bounded joints."""
+        return len(self._idx_v)
+
+    def crossing(self, q: np.ndarray, displacement: np.ndarray, free: np.ndarray) -> np.ndarray:
+        """``(nv,)`` bool: free joints that ``displacement`` ``(nv,)`` carries across a limit."""
+        now = q[self._idx_q]
+        ahead = now + displacement[self._idx_v]
+        hit = (free[self._idx_v] > 0) & (
+            ((ahead < self._lower) & (ahead < now)) | ((ahead > self._upper) & (ahead > now))
+        )
+        mask = np.zeros(len(free), dtype=bool)
+        mask[self._idx_v[hit]] = True
+        return mask
+
+
 def task_record(entry: StackEntry, priority: int, target: np.ndarray) -> dict[str, Any]:
     """The ground-truth description of a stack entry (motion-file ``truth`` contract)."""
     task = entry.task
@@ -163,18 +207,7 @@ class StackOfTasksController:
         self.robot = robot
         self.threshold = threshold
         self.substeps = substeps
-        model = robot.model
-        joints = [model.joints[model.getJointId(n)] for n in robot.joint_names]
-        lower = np.array([model.lowerPositionLimit[j.idx_q] for j in joints])
-        upper = np.array([model.upperPositionLimit[j.idx_q] for j in joints])
-        bounded = (lower > -1e10) & (upper < 1e10) & (upper > lower)
-        self._limit_q = np.array([j.idx_q for j in joints])[bounded]
-        self._limit_v = np.array([j.idx_v for j in joints])[bounded]
-        self._lower = lower[bounded] + LIMIT_MARGIN
-        self._upper = upper[bounded] - LIMIT_MARGIN
-        self._controlled = np.ones(robot.nv)
-        for name in robot.locked_joints:
-            self._controlled[model.joints[model.getJointId(name)].idx_v] = 0.0
+        self.limits = JointLimits(robot)
 
     def velocity(
         self,
@@ -185,19 +218,14 @@ class StackOfTasksController:
         step: float,
     ) -> tuple[np.ndarray, bool]:
         """q̇ of the stack with joint limits saturated over ``step`` [s]; True if any was."""
-        free = self._controlled.copy()
-        q = state.q[self._limit_q]
+        free = self.limits.controlled.copy()
         saturated = False
-        for _ in range(len(self._limit_v) + 1):
+        for _ in range(self.limits.count + 1):
             qdot = stack_velocity(state, tasks, targets, gains, self.threshold, free)
-            v = qdot[self._limit_v]
-            ahead = q + v * step
-            hit = (free[self._limit_v] > 0) & (
-                ((ahead < self._lower) & (v < 0)) | ((ahead > self._upper) & (v > 0))
-            )
+            hit = self.limits.crossing(state.q, qdot * step, free)
             if not hit.any():
                 return qdot, saturated
-            free[self._limit_v[hit]] = 0.0
+            free[hit] = 0.0
             saturated = True
         return qdot, saturated
 

@@ -40,8 +40,8 @@ import numpy as np
 import pinocchio as pin
 
 from sotseq.controller import (
-    LIMIT_MARGIN,
     SINGULAR_THRESHOLD,
+    JointLimits,
     StackEntry,
     pseudo_inverse,
     task_record,
@@ -260,50 +260,6 @@ def jacobian_drifts(
         (task.jacobian(shifted, target) @ velocity - task.jacobian(state, target) @ velocity) / step
         for task, target in zip(tasks, targets, strict=True)
     ]
-
-
-class JointLimits:
-    """Position and velocity limits of a robot's bounded joints, and which joints move.
-
-    Attributes:
-        controlled: ``(nv,)`` 1 for velocity coordinates a controller moves, 0 for locked joints.
-        velocity: ``(nv,)`` [rad/s] velocity limit (inf for the root and unbounded joints).
-    """
-
-    def __init__(self, robot: RobotModel) -> None:
-        model = robot.model
-        joints = [model.joints[model.getJointId(n)] for n in robot.joint_names]
-        lower = np.array([model.lowerPositionLimit[j.idx_q] for j in joints])
-        upper = np.array([model.upperPositionLimit[j.idx_q] for j in joints])
-        bounded = (lower > -1e10) & (upper < 1e10) & (upper > lower)
-        self._idx_q = np.array([j.idx_q for j in joints])[bounded]
-        self._idx_v = np.array([j.idx_v for j in joints])[bounded]
-        self._lower = lower[bounded] + LIMIT_MARGIN
-        self._upper = upper[bounded] - LIMIT_MARGIN
-        self.controlled = np.ones(robot.nv)
-        for name in robot.locked_joints:
-            self.controlled[model.joints[model.getJointId(name)].idx_v] = 0.0
-        self.velocity = np.full(robot.nv, np.inf)
-        for joint in joints:
-            limit = float(model.velocityLimit[joint.idx_v])
-            if 0 < limit < 1e10:
-                self.velocity[joint.idx_v] = limit
-
-    @property
-    def count(self) -> int:
-        """Number of position-bounded joints."""
-        return len(self._idx_v)
-
-    def crossing(self, q: np.ndarray, displacement: np.ndarray, free: np.ndarray) -> np.ndarray:
-        """``(nv,)`` bool: free joints that ``displacement`` ``(nv,)`` carries across a limit."""
-        now = q[self._idx_q]
-        ahead = now + displacement[self._idx_v]
-        hit = (free[self._idx_v] > 0) & (
-            ((ahead < self._lower) & (ahead < now)) | ((ahead > self._upper) & (ahead > now))
-        )
-        mask = np.zeros(len(free), dtype=bool)
-        mask[self._idx_v[hit]] = True
-        return mask
 
 
 @dataclass

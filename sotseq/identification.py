@@ -49,7 +49,7 @@ from sotseq.fitting import (
 from sotseq.kinematics import KinematicsSweep, sweep_kinematics
 from sotseq.motion import Motion
 from sotseq.robots import RobotModel, load_robot
-from sotseq.tasks import FrameTask, GazeTask, RelativePositionTask
+from sotseq.tasks import FrameTask, GazeTask, RelativePositionTask, Task
 from sotseq.tasks.gaze_task import batched_gaze_jacobian
 from sotseq.velocity import POLYORDER, VelocityEstimate, estimate_velocity
 
@@ -528,6 +528,15 @@ class _Candidate:
     directions: np.ndarray
 
 
+def _same_feature(a: Task, b: Task) -> bool:
+    """Whether one task's feature can be part of the other's: the CoM and its horizontal part,
+    a frame's position, orientation and pose. Only such a choice may replace an earlier one;
+    a posture contains every task's joints but is a regulariser below them, never one of them."""
+    if a.kind == "com" or b.kind == "com":
+        return a.kind == b.kind
+    return isinstance(a, FrameTask) and isinstance(b, FrameTask) and a.frame == b.frame
+
+
 def _recognised(
     selection: _Selection,
     name: str,
@@ -604,10 +613,10 @@ def identify_window(
 
     With ``settings.model = "auto"`` the task model is chosen for the window, as the
     controller that made it is one: the exponential (velocity-resolved stack, the paper's
-    model) is kept when its stack explains the motion (:data:`EXPLAINED_ENOUGH`, every task
-    fitting); otherwise the minimum-jerk and second-order models are tried too and the stack
-    of highest confidence — the motion explained times the weakest task's fit — wins, the
-    simpler model on ties. Robot logs cost one identification, other motions three.
+    model) is kept when its stack explains the motion (:data:`EXPLAINED_ENOUGH`) with tasks
+    that fit (:func:`_fit_share` ≥ 0.9); otherwise the minimum-jerk and second-order models
+    are tried too and the stack explaining most with the best-fitting tasks wins, the simpler
+    model on ties. Robot logs cost one identification, other motions three.
 
     Args:
         context: from :func:`prepare_identification`.
@@ -618,12 +627,22 @@ def identify_window(
     if context.settings.model != AUTO_MODEL:
         return _identify_with(context, context.settings.model, start, stop, contacts, constraints)
     first = _identify_with(context, "exponential", start, stop, contacts, constraints)
-    if first.unexplained <= EXPLAINED_ENOUGH and all(t.confidence >= 0.5 for t in first.tasks):
+    if first.unexplained <= EXPLAINED_ENOUGH and _fit_share(first) >= 0.9:
         return first
     stacks = [first]
     for model in ("minimum-jerk", "second-order"):
         stacks.append(_identify_with(context, model, start, stop, contacts, constraints))
-    return max(stacks, key=lambda stack: stack.confidence)  # the first of equals: simplest
+    # the first of equals: the simplest model
+    return max(stacks, key=lambda stack: (1.0 - stack.unexplained) * _fit_share(stack))
+
+
+def _fit_share(stack: Stack) -> float:
+    """The motion a stack explains, weighted by how well each task fits, over all it explains:
+    a weak last task (a regulariser, a soft blend) costs its share, not the whole stack."""
+    total = sum(t.explained for t in stack.tasks)
+    if total <= 0:
+        return 0.0
+    return sum(t.explained * t.confidence for t in stack.tasks) / total
 
 
 def _identify_with(
@@ -759,7 +778,8 @@ def _identify_with(
                 (
                     earlier
                     for earlier in selected
-                    if _projected_out(selection.control_jacobian(earlier) @ constrained, alone)
+                    if _same_feature(library[earlier], library[chosen])
+                    and _projected_out(selection.control_jacobian(earlier) @ constrained, alone)
                 ),
                 None,
             )

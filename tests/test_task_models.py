@@ -137,3 +137,52 @@ def test_minimum_jerk_figure(tmp_path):
     fit = MinimumJerkModel().fit(T, y)
     path = plot_minimum_jerk(T, y, fit, tmp_path / "fig9.png", title="fig. 9")
     assert path.read_bytes()[:4] == b"\x89PNG" and path.stat().st_size > 10_000
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", range(3))
+def test_minimum_jerk_reach_recognised_with_its_timing(seed):
+    """A hand driven along a minimum-jerk profile: the right hand, by the minimum-jerk model,
+    with the start of the motion and its target (end to end, σ = 1e-3 rad)."""
+    from sotseq.identification import identify_stack
+    from sotseq.scenarios import generate
+
+    motion = generate("minjerk-reach", seed=seed, noise=1e-3).motion
+    truth = motion.truth["segments"][0]["tasks"]
+    hand = next(t for t in truth if t["name"] == "right_hand")
+    stack = identify_stack(motion)
+    assert stack.names == ["right_hand"]
+    task = stack.task("right_hand")
+    assert task.model == "minimum-jerk"
+    assert np.linalg.norm(task.target - np.array(hand["target"])) < 1e-3
+    assert abs(task.parameters["t0"] - hand["t0"]) < 0.1  # the quintic starts more gently
+
+
+@pytest.mark.slow
+def test_second_order_stack_hands_and_gains():
+    """A PD stack: both hands recognised first, by the second-order model, kp and kd within
+    10 %. (Spurious tasks may follow: the stack's null-space damping is left unexplained.)"""
+    from sotseq.identification import identify_stack
+    from sotseq.scenarios import generate
+
+    motion = generate("pd-reach", seed=0, noise=1e-3).motion
+    truth = {t["name"]: t for t in motion.truth["segments"][0]["tasks"] if not t["held"]}
+    stack = identify_stack(motion)
+    assert set(stack.names[:2]) == {"right_hand", "left_hand"}
+    for task in stack.tasks[:2]:
+        assert task.model == "second-order"
+        for key in ("kp", "kd"):
+            assert task.parameters[key] == pytest.approx(truth[task.name][key], rel=0.1)
+
+
+def test_only_parts_of_one_feature_replace_each_other(talos):
+    """com replaces com_xy, a frame's pose its position; a posture never replaces a task."""
+    from sotseq.candidates import load_candidates
+    from sotseq.identification import _same_feature
+
+    library = load_candidates(talos)
+    assert _same_feature(library["com_xy"], library["com"])
+    assert _same_feature(library["right_hand"], library["right_hand_orientation"])
+    assert not _same_feature(library["right_hand"], library["posture"])
+    assert not _same_feature(library["com"], library["posture"])
+    assert not _same_feature(library["right_hand"], library["left_hand"])
