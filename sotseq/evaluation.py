@@ -17,7 +17,7 @@ import numpy as np
 
 from sotseq.errors import SotseqError
 from sotseq.identification import IdentificationSettings, Stack, identify_stack
-from sotseq.replay import replay_stack
+from sotseq.replay import REPLAYABLE, replay_stack
 from sotseq.scenarios import generate
 
 logger = logging.getLogger(__name__)
@@ -137,8 +137,10 @@ def compare(
         if recognised.name not in tasks:
             continue
         expected = tasks[recognised.name]
-        target = np.array(expected["target"], dtype=float)
-        if recognised.kind == "gaze" and recognised.target_direction is not None:
+        target = np.array(expected["target"] or [], dtype=float)
+        if expected["kind"] == "posture":
+            pass  # a regulariser's reference shows only in the joint directions left free
+        elif recognised.kind == "gaze" and recognised.target_direction is not None:
             origin = (
                 stack.sweep.extras[recognised.name]["origin"][-1] if stack.sweep else np.zeros(3)
             )
@@ -150,11 +152,13 @@ def compare(
         else:
             angles.append(float(np.linalg.norm(recognised.target - target)))
         model = EXPECTED_MODEL.get(expected.get("model", "exponential"), "exponential")
+        if expected["kind"] == "posture":
+            model = "posture-regulariser"
         models.append(recognised.model == model)
         if model == "second-order" and recognised.model == model:
             for key in ("kp", "kd"):
                 gains.append(abs(recognised.parameters[key] / expected[key] - 1.0))
-        elif model == "exponential" and recognised.model == model:
+        elif recognised.model == model and expected["gain"] > 0:
             gains.append(abs(recognised.gain / expected["gain"] - 1.0))
     return MotionResult(
         seed=seed,
@@ -189,7 +193,7 @@ def evaluate_identification(
         stack = identify_stack(motion, settings=settings)
         seconds = time.perf_counter() - start
         feature_rms = joint_rms = float("nan")
-        if replay and stack.tasks and all(t.model == "exponential" for t in stack.tasks):
+        if replay and stack.tasks and all(t.model in REPLAYABLE for t in stack.tasks):
             replayed = replay_stack(stack, motion)
             feature_rms = max(replayed.feature_rms.values())
             joint_rms = replayed.joint_rms

@@ -61,6 +61,7 @@ MIN_FRAMES = 10  # fewer frames cannot show a decay, whatever the filter
 
 AUTO_MODEL = "auto"
 EXPLAINED_ENOUGH = 0.05  # an exponential stack leaving less of the motion than this is kept
+FIT_SHARE_FLOOR = 0.5  # a stack whose tasks fit worse than this explains nothing
 
 
 @dataclass(frozen=True)
@@ -394,6 +395,10 @@ class _Selection:
             self._fits[key] = fit
         return self._fits[key]
 
+    def keep(self, name: str, fit: TaskFit) -> None:
+        """Report ``fit`` for ``name`` (a fit made elsewhere, e.g. the posture regulariser's)."""
+        self._fits[(name, -1)] = fit
+
     def control_jacobian(self, name: str) -> np.ndarray:
         """The Jacobian projected out once ``name`` is selected: its error's at the fitted
         target (differs from the feature's only for gaze, whose error depends on the target)."""
@@ -528,6 +533,65 @@ class _Candidate:
     directions: np.ndarray
 
 
+def _posture_regulariser(
+    selection: _Selection, name: str, projector: np.ndarray, noise: np.ndarray
+) -> _Candidate | None:
+    """A posture task below the others, q̇ ∋ −λ (q − q_ref), fitted in the velocity domain.
+
+    A regulariser (weighted IK's low-weight posture, a stack's last level) acts in what the
+    tasks above leave free, which turns as the robot moves: its joint trajectories are not a
+    decay along fixed directions, but with Q(t) the projector onto the joint directions still
+    free (Q = SP(SP)⁺, S the posture Jacobian, P the current null-space projector),
+
+        Q S q̇ = −λ Q S q + Q (λ q_ref)
+
+    holds at every frame, linear in (λ, λ q_ref): one least-squares solve over the window.
+    Its residual is compared with the same projection of the noise, like any candidate's.
+    """
+    settings = selection.context.settings
+    jacobian = selection.jacobian(name)  # (T, m, nv), constant for a posture
+    values = selection.context.sweep.features[name][selection.coarse]  # (T, m)
+    restricted = jacobian @ projector
+    range_ = restricted @ np.linalg.pinv(restricted, rcond=settings.rcond)  # Q (T, m, m)
+    observed = (range_ @ (jacobian @ selection.qdot[..., None]))[..., 0]  # (T, m)
+    m = observed.shape[1]
+    design = np.concatenate([-(range_ @ values[..., None]), range_], axis=-1)  # (T, m, 1 + m)
+    if not (np.all(np.isfinite(design)) and np.all(np.isfinite(observed))):
+        return None
+    try:
+        coefficients, *_ = np.linalg.lstsq(design.reshape(-1, 1 + m), observed.ravel(), None)
+    except np.linalg.LinAlgError:  # no regulariser can be told from this window
+        return None
+    gain = float(coefficients[0])
+    if not gain > 0:
+        return None
+    residual = observed - (design @ coefficients)
+    centred = observed - observed.mean(axis=0)
+    total, cost = float(np.sum(centred * centred)), float(np.sum(residual * residual))
+    if total <= 0:
+        return None
+    shown_noise = range_[:, None] @ (jacobian[:, None] @ np.moveaxis(noise, -1, 1)[..., None])
+    noise_rms = float(np.sqrt(np.mean(shown_noise**2)))
+    amplitude = float(np.sqrt(total / observed.size))
+    residual_rms = float(np.sqrt(cost / observed.size))
+    expected = np.hypot(noise_rms, settings.model_tolerance * amplitude)
+    target = coefficients[1:] / gain
+    fit = TaskFit(
+        model="posture-regulariser",
+        target=target,
+        gain=gain,
+        start=values[0],
+        residual_rms=residual_rms,
+        amplitude_rms=amplitude,
+        r2=1.0 - cost / total,
+        parameters=coefficients,
+        details={"velocity_chi": residual_rms / expected if expected > 0 else float("inf")},
+    )
+    chi = fit.details["velocity_chi"]
+    logger.debug("posture regulariser: λ %.3g r2 %.5f chi %.3g", gain, fit.r2, chi)
+    return _Candidate(name, float("nan"), fit, chi, float("nan"), np.eye(m))
+
+
 def _same_feature(a: Task, b: Task) -> bool:
     """Whether one task's feature can be part of the other's: the CoM and its horizontal part,
     a frame's position, orientation and pose. Only such a choice may replace an earlier one;
@@ -546,7 +610,10 @@ def _recognised(
 ) -> RecognisedTask:
     task = selection.context.library[name]
     fit = selection.fit(name)
-    chi = selection.chi(fit, selection.feature_noise(name))
+    if "velocity_chi" in fit.details:  # fitted on velocities: its chi is already relative
+        chi = fit.details["velocity_chi"]
+    else:
+        chi = selection.chi(fit, selection.feature_noise(name))
     direction = None
     if isinstance(task, GazeTask):
         origin = selection.context.sweep.extras[name]["origin"][selection.window.stop - 1]
@@ -615,8 +682,11 @@ def identify_window(
     controller that made it is one: the exponential (velocity-resolved stack, the paper's
     model) is kept when its stack explains the motion (:data:`EXPLAINED_ENOUGH`) with tasks
     that fit (:func:`_fit_share` ≥ 0.9); otherwise the minimum-jerk and second-order models
-    are tried too and the stack explaining most with the best-fitting tasks wins, the simpler
-    model on ties. Robot logs cost one identification, other motions three.
+    are tried too. Among the stacks that explain the motion with tasks that fit at all
+    (:data:`FIT_SHARE_FLOOR`) the one with the fewest tasks wins — a richer model fits side
+    effects too, and must not win by adding tasks — then the better-fitting, then the simpler
+    model; if none does, the one explaining most with the best-fitting tasks. Robot logs cost
+    one identification, other motions three.
 
     Args:
         context: from :func:`prepare_identification`.
@@ -632,7 +702,13 @@ def identify_window(
     stacks = [first]
     for model in ("minimum-jerk", "second-order"):
         stacks.append(_identify_with(context, model, start, stop, contacts, constraints))
-    # the first of equals: the simplest model
+    explaining = [
+        stack
+        for stack in stacks
+        if stack.unexplained <= EXPLAINED_ENOUGH and _fit_share(stack) >= FIT_SHARE_FLOOR
+    ]
+    if explaining:  # the fewest tasks explaining the motion; max keeps the simplest of equals
+        return max(explaining, key=lambda stack: (-len(stack.tasks), _fit_share(stack)))
     return max(stacks, key=lambda stack: (1.0 - stack.unexplained) * _fit_share(stack))
 
 
@@ -723,6 +799,14 @@ def _identify_with(
                 continue
             if shown_significance[i] <= settings.relative_threshold * baseline[i]:
                 continue
+            if library[name].kind == "posture" and selected:  # a regulariser is below tasks
+                regulariser = _posture_regulariser(selection, name, projector, remaining_noise)
+                if regulariser is not None:  # its motion's standing out of the noise, as
+                    # displacements (velocities are too noisy per sample to say it)
+                    regulariser.snr = float(shown_significance[i] / max(shown_floor[i], 1e-300))
+                if regulariser is not None:
+                    round_.append(regulariser)
+                continue
             block = slice(offsets[i], offsets[i + 1])
             directions = _free_directions(mobility[:, block], constrained_grams[i], 0.1)
             if directions.shape[1] == 0:
@@ -740,7 +824,8 @@ def _identify_with(
         acceptable = [
             c
             for c in round_
-            if c.fit.r2 >= settings.min_fit_r2
+            # a velocity-domain fit's R² is bounded by the velocity noise: its chi says enough
+            if (c.fit.r2 >= settings.min_fit_r2 or c.fit.model == "posture-regulariser")
             and c.chi <= settings.max_fit_chi
             and c.snr >= settings.min_fit_snr
         ]
@@ -748,6 +833,8 @@ def _identify_with(
             break
         best = min(acceptable, key=lambda c: c.chi)
         chosen = best.name
+        if library[chosen].kind == "posture":
+            selection.keep(chosen, best.fit)  # what is reported: the regulariser's fit
         control = selection.control_jacobian(chosen)
         updated = _projector_update(projector, control, settings.rcond)
         # candidates with the same null space under the constraints are one task

@@ -67,9 +67,10 @@ def plot_identification(stack: Stack, path: str | os.PathLike[str], title: str =
     for i, task in enumerate(tasks):
         ax = fig.add_subplot(grid[i // 2, i % 2])
         fit = task.fit
-        if sweep is not None and fit is not None and task.kind != "gaze":
+        model = TASK_MODELS.get(fit.model) if fit is not None else None
+        if sweep is not None and fit is not None and model is not None and task.kind != "gaze":
             observed = sweep.features[task.name]
-            predicted = TASK_MODELS[fit.model].predict(fit, times)
+            predicted = model.predict(fit, times)
             for d in range(min(observed.shape[1], 3)):
                 ax.plot(times, observed[:, d], ".", ms=1.5, color=f"C{d}", alpha=0.5)
                 ax.plot(times, predicted[:, d], "-", lw=1.2, color=f"C{d}")

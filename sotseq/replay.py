@@ -13,6 +13,7 @@ import numpy as np
 
 from sotseq.candidates import CandidateLibrary, load_candidates
 from sotseq.controller import StackEntry, StackOfTasksController, StackPhase
+from sotseq.errors import SotseqError
 from sotseq.identification import Stack
 from sotseq.kinematics import sweep_kinematics
 from sotseq.motion import Motion
@@ -37,10 +38,24 @@ class Replay:
     feature_rms: dict[str, float]
 
 
+REPLAYABLE = ("exponential", "posture-regulariser")
+
+
 def replay_stack(
     stack: Stack, observed: Motion, candidates: CandidateLibrary | None = None
 ) -> Replay:
-    """Re-simulate ``stack`` from the observed initial posture over the observed window."""
+    """Re-simulate ``stack`` from the observed initial posture over the observed window.
+
+    Raises:
+        SotseqError: a task follows another model than the velocity-resolved stack's
+            (exponential tasks, a posture regulariser): the replay controller has no other.
+    """
+    other = [t for t in stack.tasks if t.model not in REPLAYABLE]
+    if other:
+        raise SotseqError(
+            f"replay re-simulates velocity-resolved stacks; {other[0].name!r} follows the "
+            f"{other[0].model} model"
+        )
     robot = load_robot(stack.robot)
     library = candidates if candidates is not None else load_candidates(robot)
     start = round(stack.t_start / observed.dt)

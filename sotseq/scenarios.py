@@ -23,8 +23,8 @@ whose truth records carry ``"model"`` and that model's parameters:
     Second-order stack: feet and CoM held (critically damped, ω = 20 1/s), right hand then left
     hand, each with k_p ∈ [16, 49] 1/s² and ζ ∈ [0.7, 1.3] (k_d = 2ζ√k_p).
 ``qp-right-hand``, ``qp-both-hands``, ``qp-hands-gaze-com``
-    Weighted IK: feet as hard contacts; the hands, gaze and CoM (moved 2–4 cm forward, ±2 cm
-    sideways, height kept) soft with weights in [1, 10] and gains in [2, 4] 1/s; the
+    Weighted IK: feet as hard contacts; the hands, gaze and horizontal CoM (``com_xy``, moved
+    2–4 cm forward, ±2 cm sideways) soft with weights in [1, 10] and gains in [2, 4] 1/s; the
     ``posture`` regulariser (weight 1e-3…1e-2, gain 1–2 1/s) toward the reference posture, from
     a start whose torso yaw and arms are offset by up to ±0.3 rad.
 ``minjerk-reach``
@@ -345,6 +345,29 @@ def _accepted(simulation: GeneratedSimulation) -> GeneratedSimulation | None:
     return simulation
 
 
+def _record_null_space_damping(simulation: GeneratedSimulation, damping: float) -> None:
+    """The second-order stack's last level, q̈ = −k_v q̇ in what the tasks leave free (TSID's
+    low-priority damping), is a joint-space regulariser: the truth lists it as the posture
+    regulariser it is (k_p = 0, no reference), what a recogniser should report."""
+    truth = simulation.motion.truth
+    assert truth is not None
+    tasks = truth["segments"][0]["tasks"]
+    tasks.append(
+        {
+            "name": "posture",
+            "kind": "posture",
+            "frame": None,
+            "target": None,
+            "gain": 0.0,
+            "priority": len(tasks),
+            "held": False,
+            "model": "regulariser",
+            "kp": 0.0,
+            "kd": float(damping),
+        }
+    )
+
+
 def pd_reach(
     bench: _Bench, rng: np.random.Generator, duration: float | None
 ) -> GeneratedSimulation:
@@ -372,6 +395,7 @@ def pd_reach(
             )
         )
         if simulation is not None:
+            _record_null_space_damping(simulation, bench.second_order.null_space_damping)
             return simulation
     raise ScenarioError(f"no pd-reach draw within joint limits after {MAX_ATTEMPTS} attempts")
 
@@ -398,11 +422,11 @@ def _weighted_target(
     if name == "gaze":
         centre, half = _SCALE_GAZE
         return centre + half * rng.uniform(-1, 1, 3)
-    if name == "com":
+    if name == "com_xy":
         # 2–4 cm forward (the way the reaching hands lean the body; backward, the tasks fight
-        # and the joints run into their limits), ±2 cm sideways, the height kept
-        shift = np.array([rng.uniform(0.02, 0.04), rng.uniform(-0.02, 0.02), 0.0])
-        return bench.feature("com", q0) + shift
+        # and the joints run into their limits), ±2 cm sideways; the height is not a task
+        shift = np.array([rng.uniform(0.02, 0.04), rng.uniform(-0.02, 0.02)])
+        return bench.feature("com_xy", q0) + shift
     raise ScenarioError(f"no weighted-IK target draw for {name!r}")
 
 
@@ -484,7 +508,9 @@ SCENARIOS: dict[str, Generator] = {
     "pd-reach": pd_reach,
     "qp-right-hand": _weighted(("right_hand",), "qp-right-hand"),
     "qp-both-hands": _weighted(("right_hand", "left_hand"), "qp-both-hands"),
-    "qp-hands-gaze-com": _weighted(("right_hand", "left_hand", "gaze", "com"), "qp-hands-gaze-com"),
+    "qp-hands-gaze-com": _weighted(
+        ("right_hand", "left_hand", "gaze", "com_xy"), "qp-hands-gaze-com"
+    ),
     "minjerk-reach": minjerk_reach,
 }
 

@@ -359,10 +359,10 @@ def generated() -> dict[str, tuple[GeneratedSimulation, GeneratedSimulation]]:
 
 
 EXPECTED_TASKS = {
-    "pd-reach": ["right_hand", "left_hand"],
+    "pd-reach": ["right_hand", "left_hand", "posture"],  # posture: the null-space damping
     "qp-right-hand": ["right_hand", "posture"],
     "qp-both-hands": ["right_hand", "left_hand", "posture"],
-    "qp-hands-gaze-com": ["right_hand", "left_hand", "gaze", "com", "posture"],
+    "qp-hands-gaze-com": ["right_hand", "left_hand", "gaze", "com_xy", "posture"],
     "minjerk-reach": ["right_hand"],
 }
 CONTRACT = {"name", "kind", "frame", "target", "gain", "priority", "held", "model"}
@@ -392,7 +392,10 @@ def test_scenario_truth(generated, name: str) -> None:
     tasks = {r["name"]: r for r in records if not r["held"]}
     if name == "pd-reach":
         assert truth["controller"] == "acceleration-stack"
-        for r in records:
+        damping = records[-1]  # the last level: q̈ = −k_v q̇ where the tasks leave room
+        assert damping["name"] == "posture" and damping["model"] == "regulariser"
+        assert (damping["kp"], damping["kd"], damping["target"]) == (0.0, 10.0, None)
+        for r in records[:-1]:
             assert r["model"] == "second-order"
             assert r["gain"] == pytest.approx(np.sqrt(r["kp"]))
             zeta = r["kd"] / (2 * np.sqrt(r["kp"]))
@@ -437,12 +440,12 @@ def test_scenario_motion(generated, name: str) -> None:
         if record["held"] or record["name"] == "posture":
             continue
         start, end = track(record["name"], q[[0, -1]])
-        threshold = 0.01 if record["name"] == "com" else 0.05
+        threshold = 0.01 if record["name"] in ("com", "com_xy") else 0.05
         moved = float(np.linalg.norm(end - start))
         assert moved > threshold, f"{name}: {record['name']} moves by only {moved:.3g}"
     if name in ("pd-reach", "minjerk-reach"):  # strict priorities: the hands get there
         for record in segment["tasks"]:
-            if not record["held"]:
+            if not record["held"] and record["target"] is not None:  # the damping has none
                 error = np.linalg.norm(track(record["name"], q[-1:])[0] - record["target"])
                 assert error < 5e-3, f"{name}: {record['name']} {error:.3g} m from its target"
 

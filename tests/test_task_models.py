@@ -186,3 +186,20 @@ def test_only_parts_of_one_feature_replace_each_other(talos):
     assert not _same_feature(library["right_hand"], library["posture"])
     assert not _same_feature(library["com"], library["posture"])
     assert not _same_feature(library["right_hand"], library["left_hand"])
+
+
+@pytest.mark.slow
+def test_weighted_ik_posture_regulariser_reported_as_such():
+    """Weighted IK: the soft hand task, then the low-weight posture regulariser (fitted on
+    velocities in the joints left free), not spurious Cartesian tasks; gains within 10 %."""
+    from sotseq.identification import identify_stack
+    from sotseq.scenarios import generate
+
+    motion = generate("qp-right-hand", seed=0, noise=1e-3).motion
+    truth = {t["name"]: t for t in motion.truth["segments"][0]["tasks"] if not t["held"]}
+    stack = identify_stack(motion)
+    assert stack.names == ["right_hand", "posture"]
+    posture = stack.task("posture")
+    assert posture.model == "posture-regulariser"
+    for task in stack.tasks:
+        assert task.gain == pytest.approx(truth[task.name]["gain"], rel=0.1)
