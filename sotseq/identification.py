@@ -551,8 +551,13 @@ def _posture_regulariser(
     settings = selection.context.settings
     jacobian = selection.jacobian(name)  # (T, m, nv), constant for a posture
     values = selection.context.sweep.features[name][selection.coarse]  # (T, m)
-    restricted = jacobian @ projector
-    range_ = restricted @ np.linalg.pinv(restricted, rcond=settings.rcond)  # Q (T, m, m)
+    # Q = SP(SP)⁺ projects onto the range of SP, which is that of SPSᵀ (P is a symmetric
+    # projector): an eigendecomposition of an m × m matrix instead of a pseudo-inverse
+    gram = jacobian @ projector @ np.swapaxes(jacobian, -1, -2)
+    eigenvalues, vectors = np.linalg.eigh(gram)
+    kept = eigenvalues > settings.rcond * np.maximum(eigenvalues[:, -1:], 1e-300)
+    vectors = vectors * kept[:, None, :]
+    range_ = vectors @ np.swapaxes(vectors, -1, -2)  # Q (T, m, m)
     observed = (range_ @ (jacobian @ selection.qdot[..., None]))[..., 0]  # (T, m)
     m = observed.shape[1]
     design = np.concatenate([-(range_ @ values[..., None]), range_], axis=-1)  # (T, m, 1 + m)
