@@ -52,6 +52,7 @@ from sotseq.sequence_model import (
     MODELS_DIR,
     ModelFileError,
     SequenceModel,
+    UnknownModelError,
     find_model,
     known_models,
     load_model,
@@ -174,12 +175,14 @@ def create_app(settings: ServiceSettings | None = None) -> FastAPI:
         robot_named(document.get("robot", "talos"))
         return motion_from_json(document, max_frames=settings.max_frames)
 
-    def model_named(name: str, status: int = 400) -> tuple[SequenceModel, Path]:
+    def model_named(name: str, in_path: bool = False) -> tuple[SequenceModel, Path]:
+        """The model and its file; an unknown name in the URL path is a 404."""
         try:
             path = find_model(name, folders)
+        except UnknownModelError as exc:
+            raise HTTPException(404 if in_path else 400, str(exc)) from None
         except ModelFileError as exc:
-            code = 404 if status == 404 and str(exc).startswith("unknown") else 400
-            raise HTTPException(code, str(exc)) from None
+            raise HTTPException(400, str(exc)) from None
         return load_model(path), path
 
     def require_key(x_api_key: Annotated[str | None, Header()] = None) -> None:
@@ -269,7 +272,7 @@ def create_app(settings: ServiceSettings | None = None) -> FastAPI:
     @app.get("/v1/models/{name}", tags=["models"], responses={404: {"model": Problem}, **ERRORS})
     def model(name: str) -> dict[str, Any]:
         """The model file (``sotseq/sequence-model/v1``)."""
-        found, _ = model_named(name, status=404)
+        found, _ = model_named(name, in_path=True)
         return found.to_json()
 
     @app.post(
@@ -324,7 +327,7 @@ def create_app(settings: ServiceSettings | None = None) -> FastAPI:
     )
     def delete(name: str) -> Response:
         """Delete a trained model (shipped models cannot be deleted)."""
-        _, path = model_named(name, status=404)
+        _, path = model_named(name, in_path=True)
         if path.parent.resolve() != model_dir.resolve():
             raise HTTPException(403, f"model {name!r} is shipped with sotseq and cannot be deleted")
         path.unlink(missing_ok=True)

@@ -87,9 +87,9 @@ class IdentificationSettings:
         decimate: run the projections on every k-th frame, k = filter window / 5 (the
             filtered velocity has nothing faster); fits always use every frame.
         rcond: relative singular-value cut-off of the batched pseudo-inverses.
-        model: the task model: ``auto`` chooses per candidate among :data:`TASK_MODELS`
-            (exponential, second-order, minimum-jerk; :class:`~sotseq.fitting.SelectingModel`),
-            or one of them by name.
+        model: the task model: ``auto`` chooses one per window among :data:`TASK_MODELS`
+            (exponential, second-order, minimum-jerk; see :func:`identify_window`), or one of
+            them by name.
         seed: seed of the noise-floor draws.
     """
 

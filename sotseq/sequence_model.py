@@ -56,6 +56,10 @@ class ModelFileError(SotseqError):
     """A sequence model file is missing, corrupt, of another version, or inconsistent."""
 
 
+class UnknownModelError(ModelFileError):
+    """A valid model name that no folder of the search path holds."""
+
+
 class ModelMismatchError(SotseqError):
     """A model was used on a motion it was not trained for (another robot, other effectors)."""
 
@@ -418,7 +422,8 @@ def find_model(name: str, folders: Sequence[Path] | None = None) -> Path:
     Only names are accepted, never paths: what the service passes on from its users.
 
     Raises:
-        ModelFileError: the name is invalid or no folder holds it (the error lists known ones).
+        ModelFileError: the name is invalid.
+        UnknownModelError: no folder holds it (the error lists the known ones).
     """
     folders = model_search_path() if folders is None else list(folders)
     if not valid_model_name(name) or name.endswith(".json"):
@@ -428,7 +433,7 @@ def find_model(name: str, folders: Sequence[Path] | None = None) -> Path:
         if candidate.is_file():
             return candidate
     known = ", ".join(known_models(folders)) or "none"
-    raise ModelFileError(f"unknown model {name!r}; known: {known}")
+    raise UnknownModelError(f"unknown model {name!r}; known: {known}")
 
 
 def known_models(folders: Sequence[Path] | None = None) -> list[str]:
