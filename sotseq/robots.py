@@ -53,7 +53,13 @@ class RobotSpec:
     default_contacts: tuple[str, ...] = ()
     locked_joints: tuple[str, ...] = ()
     description: str = ""
+    reference_root: tuple[float, ...] | None = None
 
+
+# The human_description URDF stands Y-up and faces +x (its left is −z). sotseq's world is Z-up,
+# x forward, y left for every robot, so the human's reference posture turns its root by +90°
+# about x and lifts it until the ankles are at the height of an adult's (0.07 m).
+_HUMAN_ROOT = (0.0, 0.0, 0.979 + 0.07, float(np.sin(np.pi / 4)), 0.0, 0.0, float(np.cos(np.pi / 4)))
 
 ROBOT_SPECS: dict[str, RobotSpec] = {
     spec.name: spec
@@ -86,9 +92,10 @@ ROBOT_SPECS: dict[str, RobotSpec] = {
         RobotSpec(
             name="human",
             urdf="human_description/robots/human.urdf",
-            extra_frames=(ExtraFrame("gaze", "middle_head", (0.10, 0.0, 0.05)),),
+            extra_frames=(ExtraFrame("gaze", "middle_head", (0.10, 0.05, 0.0)),),
             default_contacts=("left_foot", "right_foot"),
-            description="human_description model",
+            description="human_description model (standing Z-up, arms down)",
+            reference_root=_HUMAN_ROOT,
         ),
     )
 }
@@ -234,6 +241,8 @@ def _load_known(name: str) -> RobotModel:
         _add_frame(model, extra)
     srdf = root / spec.srdf if spec.srdf else None
     posture = _reference_posture(model, srdf, spec.reference)
+    if spec.reference_root is not None:
+        posture[:7] = spec.reference_root
     candidates = CANDIDATES_DIR / f"{name}.json"
     logger.debug("loaded %s from %s (nq=%d, nv=%d)", name, urdf, model.nq, model.nv)
     return RobotModel(
