@@ -2,7 +2,8 @@
 # Install sotseq into a virtual environment and run the main job on the embedded defaults:
 # generate noisy Talos motions from known stacks, recognise their stacks of tasks, replay them,
 # segment a long boxing motion with the shipped sequence model, and plot trajectories, fits,
-# projected-motion norms and the segment timeline.
+# projected-motion norms and the segment timeline; then, if the workplace's motion-capture
+# clips are there, retarget and read a reach, two punch clips and a walk (out/human).
 # Usage: ./scripts/run.sh [output folder, default ./out]
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -26,3 +27,20 @@ mkdir -p "$out"
 # the shipped sequence model (boxing-talos) segments and labels the long motion
 "$venv/bin/sotseq" segment "$out/boxing.npz" -o "$out/boxing.segments.json" \
     --plot "$out/boxing.timeline.png"
+# real human motion capture, when the workplace's clips are here (CC BY-NC: not shipped)
+mocap="${SOTSEQ_MOCAP:-../shared/data/mocap}"
+[ -d "$mocap" ] || mocap=/work/shared/data/mocap
+if [ -d "$mocap" ]; then
+    mkdir -p "$out/human"
+    reach="$mocap/dataset-2_raise-up-right-hand_normal_001.bvh"
+    "$venv/bin/sotseq" import-bvh "$reach" -o "$out/human/reach.npz" \
+        --report "$out/human/reach.retargeting.json"
+    "$venv/bin/sotseq" actions "$out/human/reach.npz" -o "$out/human/reach.actions.json" \
+        --plot "$out/human/reach.timeline.png" --fit-plot "$out/human/reach.fit.png"
+    for clip in dataset-1_punch_normal_001 dataset-1_punch_normal_002 dataset-2_walk_normal_001; do
+        "$venv/bin/sotseq" actions "$mocap/$clip.bvh" -o "$out/human/$clip.actions.json" \
+            --plot "$out/human/$clip.timeline.png"
+    done
+else
+    echo "no motion-capture clips in $mocap (set SOTSEQ_MOCAP): human step skipped"
+fi

@@ -29,6 +29,8 @@ from threadpoolctl import threadpool_limits
 from service.jobs import JobStore
 from service.schemas import (
     NAME_PATTERN,
+    ActionsRequest,
+    BvhIn,
     Health,
     IdentifyRequest,
     Job,
@@ -40,11 +42,24 @@ from service.schemas import (
 )
 from service.settings import ServiceSettings
 from sotseq import __version__
+from sotseq.actions import (
+    actions_to_json,
+    recognise_actions,
+    recording_trajectories,
+    trajectories_from_context,
+)
+from sotseq.bvh import Recording, parse_bvh
 from sotseq.candidates import CandidateLibrary, load_candidates
 from sotseq.errors import MotionTooLongError, SotseqError, UnknownRobotError
-from sotseq.identification import IdentificationSettings, identify_stack, stack_to_json
+from sotseq.identification import (
+    IdentificationSettings,
+    identify_stack,
+    prepare_identification,
+    stack_to_json,
+)
 from sotseq.motion import Motion
-from sotseq.motion_io import motion_from_json
+from sotseq.motion_io import motion_from_json, motion_to_json
+from sotseq.retarget import SkeletonMap, retarget, skeleton_map_named
 from sotseq.robots import RobotModel, known_robots, load_robot
 from sotseq.segmentation import segmentation_to_json
 from sotseq.sequence_model import (
@@ -175,6 +190,16 @@ def create_app(settings: ServiceSettings | None = None) -> FastAPI:
         robot_named(document.get("robot", "talos"))
         return motion_from_json(document, max_frames=settings.max_frames)
 
+    def recording_of(body: BvhIn) -> tuple[Recording, SkeletonMap | None]:
+        recording = parse_bvh(
+            body.bvh, "the uploaded BVH", body.units, body.up, max_frames=settings.max_frames
+        )
+        if body.skeleton_map is None:
+            return recording, None
+        if isinstance(body.skeleton_map, str):
+            return recording, skeleton_map_named(body.skeleton_map)
+        return recording, SkeletonMap.from_json(body.skeleton_map, source="the request")
+
     def model_named(name: str, in_path: bool = False) -> tuple[SequenceModel, Path]:
         """The model and its file; an unknown name in the URL path is a 404."""
         try:
@@ -245,6 +270,38 @@ def create_app(settings: ServiceSettings | None = None) -> FastAPI:
         with compute:
             segmentation = model.segment(motion)
         return segmentation_to_json(segmentation)
+
+    @app.post("/v1/bvh", tags=["motion capture"], responses=ERRORS)
+    def import_bvh(body: BvhIn) -> dict[str, Any]:
+        """Retarget a BVH recording onto the human model: the motion (``sotseq/motion/v1``)
+        and the retargeting error per joint."""
+        recording, skeleton = recording_of(body)
+        with compute:
+            result = retarget(recording, load_robot("human"), skeleton)
+        return {"motion": motion_to_json(result.motion), "retargeting": result.report()}
+
+    @app.post("/v1/actions", tags=["motion capture"], responses=ERRORS)
+    def actions(body: ActionsRequest) -> dict[str, Any]:
+        """Movements of a human motion or recording: reaches, punches, walking
+        (``sotseq/actions/v1``), with the retargeting report for a retargeted recording."""
+        if (body.motion is None) == (body.recording is None):
+            raise HTTPException(422, "send exactly one of 'motion' and 'recording'")
+        retargeting = None
+        with compute:
+            if body.recording is not None:
+                recording, skeleton = recording_of(body.recording)
+                trajectories, result = recording_trajectories(
+                    recording, load_robot("human"), skeleton, cartesian=body.cartesian
+                )
+                retargeting = result.report() if result is not None else None
+            else:
+                if body.cartesian:
+                    raise HTTPException(422, "'cartesian' applies to recordings only")
+                assert body.motion is not None
+                motion = motion_of(body.motion.document())
+                trajectories = trajectories_from_context(prepare_identification(motion))
+            report = recognise_actions(trajectories)
+        return {**actions_to_json(report), "retargeting": retargeting}
 
     def info(name: str, model: SequenceModel, path: Path) -> dict[str, Any]:
         return {

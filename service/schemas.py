@@ -18,8 +18,11 @@ NAME_PATTERN = r"^[A-Za-z0-9_][A-Za-z0-9_.-]{0,63}$"
 class MotionIn(BaseModel):
     """A joint trajectory: ``q`` (T × width) with ``dt`` or ``timestamps``."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", populate_by_name=True)
 
+    schema_: Literal["sotseq/motion/v1"] | None = Field(
+        default=None, alias="schema", description="as motion files carry it"
+    )
     robot: str = Field(default="talos", description="registry name (GET /v1/robots)")
     dt: float | None = Field(default=None, description="sampling period [s]")
     timestamps: list[float] | None = Field(default=None, description="frame times [s]")
@@ -33,7 +36,7 @@ class MotionIn(BaseModel):
     )
 
     def document(self) -> dict[str, Any]:
-        return self.model_dump(exclude_none=True)
+        return self.model_dump(exclude_none=True, by_alias=True)
 
 
 class IdentifyRequest(BaseModel):
@@ -57,6 +60,35 @@ class SegmentRequest(BaseModel):
 
     motion: MotionIn
     model: str = Field(default=DEFAULT_MODEL, pattern=NAME_PATTERN)
+
+
+class BvhIn(BaseModel):
+    """A motion-capture recording: the BVH file's text, and how to read and map it."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    bvh: str = Field(min_length=1, description="the BVH file's text")
+    skeleton_map: str | dict[str, Any] | None = Field(
+        default=None,
+        description="a shipped skeleton map's name (bandai-namco, cmu, mixamo), or a "
+        "`sotseq/skeleton-map/v1` document; default: the first shipped map that fits",
+    )
+    units: str | float = Field(
+        default="auto", description="auto, m, cm, mm, inch, or metres per file unit"
+    )
+    up: Literal["y", "z"] = Field(default="y", description="the file's up axis")
+
+
+class ActionsRequest(BaseModel):
+    """Exactly one of ``motion`` and ``recording``."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    motion: MotionIn | None = None
+    recording: BvhIn | None = None
+    cartesian: bool = Field(
+        default=False, description="a recording's joints directly, without retargeting"
+    )
 
 
 class TrainRequest(BaseModel):

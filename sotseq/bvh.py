@@ -20,12 +20,13 @@ from __future__ import annotations
 import math
 import os
 import re
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from sotseq.errors import SotseqError, UnknownJointError
+from sotseq.errors import MotionTooLongError, SotseqError, UnknownJointError
 
 MAX_BVH_BYTES = 200 * 2**20
 MIN_FRAME_TIME = 1e-4  # [s] 10 kHz
@@ -34,6 +35,7 @@ NOMINAL_STATURE = 1.50  # [m] joint height span (ankle to head joint) of a 1.7 m
 UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001, "inch": 0.0254}
 PLAUSIBLE_STATURE = (1.2, 2.2)  # [m]
 UP_AXES = ("y", "z")
+CHANNEL_NAMES = tuple(f"{axis}{kind}" for kind in ("position", "rotation") for axis in "XYZ")
 
 
 class BvhError(SotseqError):
@@ -104,9 +106,15 @@ def check_bvh_text(text: str, source: str = "BVH") -> tuple[int, float]:
     for i, token in enumerate(tokens):
         if token == "CHANNELS":
             try:
-                channels += int(tokens[i + 1])
+                count = int(tokens[i + 1])
             except (IndexError, ValueError):
                 raise BvhError(f"{source}: a CHANNELS line has no channel count") from None
+            unknown = [n for n in tokens[i + 2 : i + 2 + count] if n not in CHANNEL_NAMES]
+            if unknown:
+                raise BvhError(
+                    f"{source}: unknown channel {unknown[0]!r}; known: {', '.join(CHANNEL_NAMES)}"
+                )
+            channels += count
     if channels == 0:
         raise BvhError(f"{source} declares no channels")
     lines = motion.strip().splitlines()
@@ -184,6 +192,35 @@ def _unit_scale(
     return "nominal stature", NOMINAL_STATURE / stature
 
 
+def _recording(
+    path: Path, source: str, frame_time: float, units: str | float, up: str
+) -> Recording:
+    try:
+        names, parents, raw = _world_positions(path)
+    except (SyntaxError, ValueError, IndexError, KeyError, TypeError) as exc:
+        raise BvhError(f"malformed BVH file {source}: {exc}") from None
+    if len(set(names)) != len(names):
+        raise BvhError(f"{source}: joint names are not unique")
+    world = raw[..., [2, 0, 1]] if up == "y" else raw
+    stature = float(np.ptp(world[0, :, 2]))
+    extent = float(np.max(np.ptp(world[0], axis=0)))
+    unit_name, scale = _unit_scale(stature, extent, units, source)
+    return Recording(
+        source=source,
+        joint_names=tuple(names),
+        parents=tuple(parents),
+        positions=world * scale,
+        frame_time=frame_time,
+        units=unit_name,
+        unit_scale=scale,
+    )
+
+
+def _check_up(up: str) -> None:
+    if up not in UP_AXES:
+        raise BvhError(f"unknown up axis {up!r}; known: {', '.join(UP_AXES)}")
+
+
 def read_bvh(path: str | os.PathLike[str], units: str | float = "auto", up: str = "y") -> Recording:
     """Read a BVH file into world joint positions [m], Z up.
 
@@ -197,8 +234,7 @@ def read_bvh(path: str | os.PathLike[str], units: str | float = "auto", up: str 
             axis.
     """
     path = Path(path)
-    if up not in UP_AXES:
-        raise BvhError(f"unknown up axis {up!r}; known: {', '.join(UP_AXES)}")
+    _check_up(up)
     try:
         size = path.stat().st_size
         if size > MAX_BVH_BYTES:
@@ -209,22 +245,27 @@ def read_bvh(path: str | os.PathLike[str], units: str | float = "auto", up: str 
     except (OSError, UnicodeDecodeError) as exc:
         raise BvhError(f"cannot read BVH file {path}: {exc}") from None
     _, frame_time = check_bvh_text(text, source=str(path))
-    try:
-        names, parents, raw = _world_positions(path)
-    except (SyntaxError, ValueError, IndexError, KeyError, TypeError) as exc:
-        raise BvhError(f"malformed BVH file {path}: {exc}") from None
-    if len(set(names)) != len(names):
-        raise BvhError(f"{path}: joint names are not unique")
-    world = raw[..., [2, 0, 1]] if up == "y" else raw
-    stature = float(np.ptp(world[0, :, 2]))
-    extent = float(np.max(np.ptp(world[0], axis=0)))
-    unit_name, scale = _unit_scale(stature, extent, units, str(path))
-    return Recording(
-        source=str(path),
-        joint_names=tuple(names),
-        parents=tuple(parents),
-        positions=world * scale,
-        frame_time=frame_time,
-        units=unit_name,
-        unit_scale=scale,
-    )
+    return _recording(path, str(path), frame_time, units, up)
+
+
+def parse_bvh(
+    text: str,
+    source: str = "the BVH document",
+    units: str | float = "auto",
+    up: str = "y",
+    max_frames: int | None = None,
+) -> Recording:
+    """A BVH document given as text (an upload), read as :func:`read_bvh` reads a file.
+
+    Raises:
+        BvhError: as :func:`read_bvh`.
+        MotionTooLongError: more frames than ``max_frames``.
+    """
+    _check_up(up)
+    frames, frame_time = check_bvh_text(text, source=source)
+    if max_frames is not None and frames > max_frames:
+        raise MotionTooLongError(f"{source} has {frames} frames; the limit is {max_frames}")
+    with tempfile.TemporaryDirectory(prefix="sotseq-bvh-") as folder:  # bvhio reads files only
+        path = Path(folder) / "upload.bvh"
+        path.write_text(text, encoding="utf-8")
+        return _recording(path, source, frame_time, units, up)

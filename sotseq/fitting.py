@@ -409,9 +409,15 @@ class MinimumJerkModel:
     def _guess(self, t: np.ndarray, y: np.ndarray) -> tuple[float, float]:
         direction = y[-1] - y[0]
         norm = float(np.linalg.norm(direction))
-        path = (y - y[0]) @ (direction / norm) if norm > 0 else y[:, 0] - y[0, 0]
+        if norm > 0:
+            path = (y - y[0]) @ (direction / norm)
+        else:  # out and back: along the coordinate that moves most
+            widest = int(np.argmax(np.ptp(y, axis=0)))
+            path = y[:, widest] - y[0, widest]
         speed = np.abs(np.gradient(path, t))
         moving = np.flatnonzero(speed > 0.05 * speed.max())
+        if moving.size == 0:
+            return float(t[0]), float(t[-1] - t[0])
         start, end = float(t[moving[0]]), float(t[moving[-1]])
         return start, max(end - start, 4 * (t[1] - t[0]))
 
@@ -464,6 +470,68 @@ class MinimumJerkModel:
         t = np.asarray(times, dtype=float) - float(times[0])
         u, _ = minimum_jerk_profile(t, *self._shape(fit.parameters[:4]))
         return fit.start + np.outer(u, fit.target - fit.start)
+
+
+class MinimumJerkPathModel:
+    """Minimum jerk *along the observed path*: the timing law of a curved human reach.
+
+    Straight-line minimum jerk (:class:`MinimumJerkModel`) predicts straight hand paths; real
+    reaches (raising a hand overhead) curve. Smoothness maximised along a given path
+    (Todorov & Jordan, J. Neurophysiol. 1998) predicts the speed along it instead: the
+    distance travelled along the path, σ(t), follows the minimum-jerk profile. The fit is the
+    1-D :class:`MinimumJerkModel` on σ(t); the position predicted at t is the path's point at
+    the fitted σ(t), so ``r2`` is over positions, and ``details["r2_progress"]`` over σ.
+
+    The path is the trajectory itself, so this model fits smooth task-space trajectories
+    (motion capture), not noisy ones whose length noise inflates; identification on robots
+    does not use it.
+    """
+
+    name = "minimum-jerk-path"
+
+    def parameter_count(self, dim: int) -> int:
+        return 6
+
+    @staticmethod
+    def _arc_length(y: np.ndarray) -> np.ndarray:
+        steps = np.linalg.norm(np.diff(y, axis=0), axis=1)
+        return np.concatenate([[0.0], np.cumsum(steps)])
+
+    def fit(self, times: np.ndarray, values: np.ndarray) -> TaskFit:
+        t, y, total = _prepare(times, values)
+        arc = self._arc_length(y)
+        if total <= 1e-24 * y.size or len(t) < 8 or arc[-1] <= 0:
+            return _still(self.name, y)
+        progress = TASK_MODELS["minimum-jerk"].fit(times, arc[:, None])
+        predicted = self._along(y, arc, TASK_MODELS["minimum-jerk"].predict(progress, times)[:, 0])
+        residual = y - predicted
+        cost = float(np.sum(residual * residual))
+        details = {
+            **progress.details,
+            "path_length": float(arc[-1]),
+            "sigma_start": float(progress.start[0]),
+            "sigma_end": float(progress.target[0]),
+            "r2_progress": progress.r2,
+        }
+        return _fit_result(
+            self.name, y, cost, total, y[-1], float("nan"), y[0], progress.parameters, details
+        )
+
+    @staticmethod
+    def _along(y: np.ndarray, arc: np.ndarray, sigma: np.ndarray) -> np.ndarray:
+        clipped = np.clip(sigma, 0.0, arc[-1])
+        return np.column_stack([np.interp(clipped, arc, y[:, k]) for k in range(y.shape[1])])
+
+    def progress(self, fit: TaskFit, times: np.ndarray) -> np.ndarray:
+        """σ(t), the fitted distance along the path at ``times`` ``(T,)``."""
+        end, start = np.array([fit.details["sigma_end"]]), np.array([fit.details["sigma_start"]])
+        law = TaskFit("minimum-jerk", end, float("nan"), start, 0.0, 0.0, 0.0, fit.parameters)
+        return TASK_MODELS["minimum-jerk"].predict(law, times)[:, 0]
+
+    def predict_along(self, fit: TaskFit, times: np.ndarray, values: np.ndarray) -> np.ndarray:
+        """The positions the fit predicts at ``times`` on the path ``values`` it was fitted to."""
+        y = np.asarray(values, dtype=float).reshape(len(times), -1)
+        return self._along(y, self._arc_length(y), self.progress(fit, times))
 
 
 def information_criterion(fit: TaskFit, model: TaskModel, samples: int, dim: int) -> float:
@@ -519,6 +587,8 @@ class SelectingModel:
         scored = [(information_criterion(first, self.models[0], samples, y.shape[1]), first)]
         for model in self.models[1:]:
             fit = model.fit(times, y)
+            if fit.amplitude_rms == 0:  # too few samples for this model: it did not fit
+                continue
             scored.append((information_criterion(fit, model, samples, y.shape[1]), fit))
         return min(scored, key=lambda pair: pair[0])[1]
 

@@ -11,7 +11,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from sotseq.fitting import TASK_MODELS, TaskFit
+from sotseq.actions import ActionReport, PointTrajectories
+from sotseq.fitting import TASK_MODELS, MinimumJerkPathModel, TaskFit
 from sotseq.identification import Stack
 from sotseq.kinematics import KinematicsSweep
 from sotseq.segmentation import Segmentation
@@ -96,6 +97,31 @@ def plot_identification(stack: Stack, path: str | os.PathLike[str], title: str =
     return _save(fig, path)
 
 
+def _jerk_panel(ax: plt.Axes, times: np.ndarray, details: dict[str, float]) -> None:
+    """The four-stage jerk K1, K2, K3, 0 over t1, t2, t3 (the paper's Fig. 8)."""
+    edges = details["t0"] + np.cumsum([0.0, details["t1"], details["t2"], details["t3"]])
+    jerk = [details["K1"], details["K2"], details["K3"]]
+    span = [min(times[0], edges[0]), *edges, max(times[-1], edges[-1])]
+    ax.step(span, [0.0, *jerk, 0.0, 0.0], where="post", color="k")
+    for edge, label in zip(edges[1:], ("t1", "t2", "t3"), strict=True):
+        ax.axvline(edge, color="0.7", lw=0.8)
+        ax.text(edge, max(jerk), label, fontsize=8)
+    ax.set_ylabel("jerk [1/s³ per unit of displacement]")
+    ax.grid(alpha=0.3)
+
+
+def _coordinates_panel(
+    ax: plt.Axes, times: np.ndarray, observed: np.ndarray, predicted: np.ndarray, r2: float
+) -> None:
+    for d in range(observed.shape[1]):
+        ax.plot(times, observed[:, d], ".", ms=3, color=f"C{d}", alpha=0.6, label=f"p*[{d}]")
+        ax.plot(times, predicted[:, d], "-", lw=1.2, color=f"C{d}", label=f"p_x[{d}]")
+    ax.set_xlabel("t [s]")
+    ax.set_title(f"R² = {r2:.4f}", fontsize=9)
+    ax.legend(fontsize=7, ncol=3)
+    ax.grid(alpha=0.3)
+
+
 def plot_minimum_jerk(
     times: np.ndarray,
     observed: np.ndarray,
@@ -104,27 +130,27 @@ def plot_minimum_jerk(
     title: str = "",
 ) -> Path:
     """A minimum-jerk fit like the paper's Figs. 8–9: the four-stage jerk it found (top) and
-    the observed trajectory with the fitted one, per coordinate (bottom)."""
-    model = TASK_MODELS["minimum-jerk"]
-    details = fit.details
-    fig, (top, bottom) = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
-    edges = details["t0"] + np.cumsum([0.0, details["t1"], details["t2"], details["t3"]])
-    jerk = [details["K1"], details["K2"], details["K3"]]
-    top.step([times[0], *edges, times[-1]], [0.0, *jerk, 0.0, 0.0], where="post", color="k")
-    for edge, label in zip(edges[1:], ("t1", "t2", "t3"), strict=True):
-        top.axvline(edge, color="0.7", lw=0.8)
-        top.text(edge, max(jerk), label, fontsize=8)
-    top.set_ylabel("jerk [1/s³ per unit of displacement]")
-    top.grid(alpha=0.3)
-    predicted = model.predict(fit, times)
+    the observed trajectory with the fitted one, per coordinate (bottom).
+
+    A :class:`~sotseq.fitting.MinimumJerkPathModel` fit adds the distance along the path, the
+    quantity whose timing it fits, between the two."""
     observed = np.asarray(observed).reshape(len(times), -1)
-    for d in range(observed.shape[1]):
-        bottom.plot(times, observed[:, d], ".", ms=2, color=f"C{d}", alpha=0.5, label=f"p*[{d}]")
-        bottom.plot(times, predicted[:, d], "-", lw=1.2, color=f"C{d}", label=f"p_x[{d}]")
-    bottom.set_xlabel("t [s]")
-    bottom.set_title(f"R² = {fit.r2:.4f}", fontsize=9)
-    bottom.legend(fontsize=7, ncol=3)
-    bottom.grid(alpha=0.3)
+    along = fit.model == MinimumJerkPathModel.name
+    fig, axes = plt.subplots(3 if along else 2, 1, figsize=(9, 8 if along else 6), sharex=True)
+    _jerk_panel(axes[0], times, fit.details)
+    if along:
+        model = MinimumJerkPathModel()
+        predicted = model.predict_along(fit, times, observed)
+        arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(observed, axis=0), axis=1))])
+        axes[1].plot(times, arc, ".", ms=3, color="k", alpha=0.6, label="σ* (observed)")
+        axes[1].plot(times, model.progress(fit, times), "-", color="C3", label="σ_x (fitted)")
+        axes[1].set_ylabel("distance along the path")
+        axes[1].set_title(f"R² (progress) = {fit.details['r2_progress']:.5f}", fontsize=9)
+        axes[1].legend(fontsize=7)
+        axes[1].grid(alpha=0.3)
+    else:
+        predicted = TASK_MODELS["minimum-jerk"].predict(fit, times)
+    _coordinates_panel(axes[-1], times, observed, predicted, fit.r2)
     if title:
         fig.suptitle(title)
     return _save(fig, path)
@@ -208,4 +234,60 @@ def plot_timeline(
     axes[-1, 0].set_xlabel("t [s]")
     if title:
         fig.suptitle(title, y=1.0)
+    return _save(fig, path)
+
+
+ACTION_COLOURS = {
+    "punch": "tab:red",
+    "reach": "tab:blue",
+    "lower": "tab:cyan",
+    "gesture": "tab:gray",
+    "arm swing": "tab:olive",
+}
+
+
+def plot_actions(
+    report: ActionReport,
+    trajectories: PointTrajectories,
+    path: str | os.PathLike[str],
+    title: str = "",
+) -> Path:
+    """The movement timeline: each hand's heading-frame coordinates with its labelled
+    movements as coloured spans, and a strip of the locomotion intervals."""
+    effectors = sorted({m.effector for m in report.movements}) or ["right_hand", "left_hand"]
+    ratios = [3] * len(effectors) + [0.6]
+    fig, axes = plt.subplots(
+        len(effectors) + 1, 1, figsize=(13, 2.4 * len(effectors) + 1), sharex=True,
+        squeeze=False, gridspec_kw={"height_ratios": ratios},
+    )  # fmt: skip
+    times = trajectories.times
+    for ax, name in zip(axes[:-1, 0], effectors, strict=True):
+        local = trajectories.local(name)
+        for d, axis in enumerate("xyz"):
+            ax.plot(times, local[:, d], color="k", lw=0.8, alpha=0.4 + 0.2 * d)
+            ax.text(times[-1], local[-1, d], f" {axis}", fontsize=7, va="center")
+        for movement in report.movements:
+            if movement.effector != name:
+                continue
+            colour = ACTION_COLOURS.get(movement.label, "tab:purple")
+            ax.axvspan(movement.t_start, movement.t_end, color=colour, alpha=0.3, lw=0)
+            ax.text(
+                (movement.t_start + movement.t_end) / 2, 1.02, movement.label,
+                transform=ax.get_xaxis_transform(), ha="center", va="bottom", fontsize=7,
+            )  # fmt: skip
+        ax.set_ylabel(f"{name} [m]\n(heading frame)")
+        ax.grid(alpha=0.3)
+    strip = axes[-1, 0]
+    for start, end in report.locomotion:
+        strip.axvspan(start, end, color="tab:green", alpha=0.6)
+    strip.set_yticks([])
+    strip.set_ylabel("walking")
+    strip.set_xlim(times[0], times[-1])
+    strip.set_xlabel("t [s]")
+    counts = ", ".join(
+        f"{count} {label} ({effector})"
+        for label, per in report.counts().items()
+        for effector, count in per.items()
+    )
+    fig.suptitle(f"{title}\n{counts}" if title else counts, y=1.0, fontsize=9)
     return _save(fig, path)

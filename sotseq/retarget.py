@@ -33,7 +33,7 @@ import numpy as np
 import pinocchio as pin
 
 from sotseq.bvh import Recording
-from sotseq.errors import SotseqError
+from sotseq.errors import SotseqError, UnknownNameError
 from sotseq.motion import Motion, make_motion
 from sotseq.robots import RobotModel
 
@@ -47,6 +47,10 @@ DAMPING = 1e-4  # [m²] Levenberg damping of the normal equations
 
 class SkeletonMapError(SotseqError):
     """A skeleton map is malformed, or does not fit the recording or the model."""
+
+
+class UnknownSkeletonMapError(UnknownNameError, SkeletonMapError):
+    what = "skeleton map"
 
 
 @dataclass(frozen=True)
@@ -137,6 +141,22 @@ def load_skeleton_map(path: str | os.PathLike[str]) -> SkeletonMap:
 def default_skeleton_maps() -> list[SkeletonMap]:
     """The shipped maps, by name."""
     return [load_skeleton_map(p) for p in sorted(SKELETONS_DIR.glob("*.json"))]
+
+
+def skeleton_map_named(name: str) -> SkeletonMap:
+    """The shipped map called ``name``. Raises :class:`UnknownSkeletonMapError`."""
+    maps = {m.name: m for m in default_skeleton_maps()}
+    if name not in maps:
+        raise UnknownSkeletonMapError(name, maps)
+    return maps[name]
+
+
+def resolve_skeleton_map(name_or_path: str | os.PathLike[str]) -> SkeletonMap:
+    """A map file, or a shipped map by name (a name without ``.json``)."""
+    text = str(name_or_path)
+    if text.endswith(".json") or Path(text).is_file():
+        return load_skeleton_map(text)
+    return skeleton_map_named(text)
 
 
 def choose_skeleton_map(recording: Recording, skeleton: SkeletonMap | None = None) -> SkeletonMap:

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import os
+from pathlib import Path
+
 import pytest
 
 from sotseq.robots import RobotModel, load_robot
@@ -18,6 +21,22 @@ def reach_motion():
     """reach-task, seed 0, noiseless (3 s at 200 Hz)."""
     return generate("reach-task", seed=0).motion
 
+
+def _mocap_folder() -> Path:
+    """The real motion-capture clips, which the project may read but not ship (CC BY-NC):
+    ``$SOTSEQ_MOCAP``, else the workplace's ``shared/data/mocap`` beside the checkout, else
+    ``/work/shared/data/mocap``. Tests that need them skip when none exists."""
+    for folder in (
+        os.environ.get("SOTSEQ_MOCAP"),
+        Path(__file__).resolve().parents[2] / "shared" / "data" / "mocap",
+        "/work/shared/data/mocap",
+    ):
+        if folder and Path(folder).is_dir():
+            return Path(folder)
+    return Path("/work/shared/data/mocap")
+
+
+MOCAP = _mocap_folder()
 
 API_KEY = "test-key"
 

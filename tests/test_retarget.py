@@ -4,11 +4,11 @@ and rejects maps that do not fit the recording or the model."""
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 import pytest
+from conftest import MOCAP
 
 from sotseq.bvh import Recording, read_bvh
 from sotseq.retarget import (
@@ -21,7 +21,6 @@ from sotseq.retarget import (
 )
 from sotseq.robots import load_robot
 
-MOCAP = Path(__file__).resolve().parents[2] / "shared" / "data" / "mocap"
 REACH = MOCAP / "dataset-2_raise-up-right-hand_normal_001.bvh"
 FRAMES = [
     "middle_thoracic_Z", "middle_cervical_Z", "right_clavicle_joint_X", "right_shoulder_Z",
