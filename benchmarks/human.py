@@ -14,11 +14,10 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import statistics
-import time
 from pathlib import Path
 
 import pinocchio as pin
+from timing import median_seconds
 
 from sotseq.actions import recognise_actions, trajectories_from_context
 from sotseq.bvh import read_bvh
@@ -31,15 +30,6 @@ DEFAULT_MOCAP = Path(
         "SOTSEQ_MOCAP", Path(__file__).resolve().parents[2] / "shared" / "data" / "mocap"
     )
 )
-
-
-def median_seconds(function, repeat: int) -> float:
-    times = []
-    for _ in range(repeat):
-        start = time.perf_counter()
-        function()
-        times.append(time.perf_counter() - start)
-    return statistics.median(times)
 
 
 def clip_figures(path: Path, repeat: int) -> dict[str, float | int | str]:

@@ -12,23 +12,14 @@ from __future__ import annotations
 
 import argparse
 import json
-import statistics
-import time
+
+from timing import median_seconds
 
 import sotseq
 from sotseq.candidates import load_candidates
 from sotseq.identification import identify_window, prepare_identification
 from sotseq.kinematics import sweep_kinematics
 from sotseq.velocity import estimate_velocity
-
-
-def median_seconds(function, repeat: int) -> float:
-    times = []
-    for _ in range(repeat):
-        start = time.perf_counter()
-        function()
-        times.append(time.perf_counter() - start)
-    return statistics.median(times)
 
 
 def main() -> None:
