@@ -597,6 +597,41 @@ def _posture_regulariser(
     return _Candidate(name, float("nan"), fit, chi, float("nan"), np.eye(m))
 
 
+def _part_of(a: Task, b: Task) -> bool:
+    """Whether ``a``'s feature is a proper part of ``b``'s: the horizontal CoM of the CoM, a
+    frame's position or orientation of its pose."""
+    if a.kind == "com" and b.kind == "com":
+        return bool(getattr(a, "horizontal", False)) and not getattr(b, "horizontal", False)
+    return (
+        isinstance(a, FrameTask)
+        and isinstance(b, FrameTask)
+        and a.frame == b.frame
+        and b.kind == "frame_pose"
+        and a.kind in ("frame_position", "frame_orientation")
+    )
+
+
+def _choose(
+    acceptable: list[_Candidate], library: CandidateLibrary, selected: Sequence[str]
+) -> _Candidate:
+    """The round's choice among candidates whose model fits: the best fit (lowest chi), with
+    two preferences for the simpler explanation.
+
+    - The best-fitting proper part of it (com_xy over com, a frame's position over its pose)
+      when one fits too. If the larger feature is the task, a later round chooses it from
+      the directions the part leaves, and it replaces the part…
+    - … unless a posture regulariser fits that round as well: then what moves in those
+      directions (the CoM's height under horizontal balance) is the regulariser's doing.
+    """
+    best = min(acceptable, key=lambda c: c.chi)
+    parts = [c for c in acceptable if _part_of(library[c.name], library[best.name])]
+    if parts:
+        return min(parts, key=lambda c: c.chi)
+    regulariser = next((c for c in acceptable if library[c.name].kind == "posture"), None)
+    grows = any(_part_of(library[name], library[best.name]) for name in selected)
+    return regulariser if grows and regulariser is not None else best
+
+
 def _same_feature(a: Task, b: Task) -> bool:
     """Whether one task's feature can be part of the other's: the CoM and its horizontal part,
     a frame's position, orientation and pose. Only such a choice may replace an earlier one;
@@ -836,7 +871,7 @@ def _identify_with(
         ]
         if not acceptable:
             break
-        best = min(acceptable, key=lambda c: c.chi)
+        best = _choose(acceptable, library, selected)
         chosen = best.name
         if library[chosen].kind == "posture":
             selection.keep(chosen, best.fit)  # what is reported: the regulariser's fit

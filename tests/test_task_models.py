@@ -203,3 +203,41 @@ def test_weighted_ik_posture_regulariser_reported_as_such():
     assert posture.model == "posture-regulariser"
     for task in stack.tasks:
         assert task.gain == pytest.approx(truth[task.name]["gain"], rel=0.1)
+
+
+def test_a_round_prefers_the_part_of_a_feature_and_a_regulariser_over_its_growth(talos):
+    """com_xy over com when both fit; com growing from com_xy loses to an adequate
+    regulariser (the CoM's height then follows the regulariser); otherwise the best fit."""
+    from sotseq.candidates import load_candidates
+    from sotseq.identification import _Candidate, _choose, _part_of
+
+    library = load_candidates(talos)
+    assert _part_of(library["com_xy"], library["com"])
+    assert not _part_of(library["com"], library["com_xy"])
+    assert not _part_of(library["right_hand"], library["right_hand_orientation"])
+    assert not _part_of(library["right_hand"], library["posture"])
+
+    def candidate(name: str, chi: float) -> _Candidate:
+        return _Candidate(name, 1.0, None, chi, 100.0, np.eye(3))  # type: ignore[arg-type]
+
+    com, com_xy = candidate("com", 0.5), candidate("com_xy", 0.9)
+    hand, posture = candidate("right_hand", 0.3), candidate("posture", 1.5)
+    assert _choose([com, com_xy], library, []).name == "com_xy"
+    assert _choose([com, hand], library, []).name == "right_hand"
+    assert _choose([com, posture], library, ["com_xy"]).name == "posture"
+    assert _choose([com, posture], library, []).name == "com"
+    assert _choose([hand, posture], library, ["com_xy"]).name == "right_hand"
+
+
+@pytest.mark.slow
+def test_horizontal_com_task_is_reported_as_com_xy():
+    """qp-hands-gaze-com seed 15 moves com_xy while the CoM height drifts: it used to be
+    reported as the 3-D com."""
+    from sotseq.identification import identify_stack
+    from sotseq.scenarios import generate
+
+    motion = generate("qp-hands-gaze-com", seed=15, noise=1e-3).motion
+    truth = {t["name"] for t in motion.truth["segments"][0]["tasks"] if not t["held"]}
+    stack = identify_stack(motion)
+    assert "com_xy" in stack.names and "com" not in stack.names
+    assert set(stack.names) == truth
