@@ -49,6 +49,7 @@ ACTIONS_SCHEMA = "sotseq/actions/v1"
 HANDS = ("right_hand", "left_hand")
 FEET = ("right_foot", "left_foot")
 POINTS = (*HANDS, *FEET)
+OPTIONAL_POINTS = ("head",)  # fitted when known, not labelled
 LABELS = ("punch", "reach", "lower", "gesture", "arm swing", "step")
 PATH_MODEL = MinimumJerkPathModel()
 MIN_MOVEMENT_FRAMES = 8  # the minimum-jerk fits need this many samples
@@ -125,7 +126,8 @@ def trajectories_from_context(
         raise SotseqError(f"the candidate library lacks the body points {', '.join(missing)}")
     q = context.velocity.q
     rotations = np.array([pin.Quaternion(r[6], r[3], r[4], r[5]).toRotationMatrix() for r in q])
-    points = {name: context.sweep.features[name][:, :3] for name in POINTS}
+    known = [*POINTS, *(n for n in OPTIONAL_POINTS if n in context.sweep.features)]
+    points = {name: context.sweep.features[name][:, :3] for name in known}
     rest_q = robot.reference_posture if rest_q is None else rest_q
     data = robot.create_data()
     pin.framesForwardKinematics(robot.model, data, rest_q)
@@ -161,19 +163,21 @@ def trajectories_from_recording(
     """Body points straight from a recording's joints (no retargeting).
 
     ``effectors``: body point → recording joint, for the hands, the feet, ``root`` and the
-    two hips ``left_hip``/``right_hip`` (the heading is perpendicular to the hip axis).
+    two hips ``left_hip``/``right_hip`` (the heading is perpendicular to the hip axis), and
+    optionally ``head``.
     """
     needed = (*POINTS, "root", "left_hip", "right_hip")
     missing = [n for n in needed if n not in effectors]
     if missing:
         raise SotseqError(f"the skeleton map names no joint for {', '.join(missing)}")
     joint = {name: recording.joint(effectors[name]) for name in needed}
+    joint.update({n: recording.joint(effectors[n]) for n in OPTIONAL_POINTS if n in effectors})
     lateral = joint["left_hip"] - joint["right_hip"]
     forward = np.column_stack([lateral[:, 1], -lateral[:, 0]])
     times = np.arange(recording.n_frames) * recording.frame_time
     return PointTrajectories(
         times=times,
-        points={name: joint[name] for name in POINTS},
+        points={name: joint[name] for name in (*POINTS, *OPTIONAL_POINTS) if name in joint},
         origin=joint["root"],
         heading=_heading_from_forward(forward),
         source=recording.source,
@@ -204,7 +208,8 @@ class Movement:
     Attributes:
         effector: the body point (``right_hand``…).
         start, stop: frame window ``[start, stop)``.
-        label: see the module doc; ``step`` for any movement of a foot.
+        label: see the module doc; ``step`` for any movement of a foot, ``gesture`` for
+            one of the head.
         peak_speed: [m/s] in the heading frame.
         excursion: ``(3,)`` the largest displacement from the start, heading frame [m].
         displacement: ``(3,)`` end minus start, heading frame [m].
@@ -360,6 +365,8 @@ def recognise_actions(
             )
             if name in FEET:
                 label = "step"
+            elif name not in HANDS:  # the head: fitted, never a reach or a punch
+                label = "gesture"
             elif np.mean(moving[a:b]) > 0.5:
                 label = "arm swing"
             fit, path_fit = fit_points(times[a:b], local[a:b])

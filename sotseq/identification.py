@@ -558,6 +558,8 @@ def _posture_regulariser(
     kept = eigenvalues > settings.rcond * np.maximum(eigenvalues[:, -1:], 1e-300)
     vectors = vectors * kept[:, None, :]
     range_ = vectors @ np.swapaxes(vectors, -1, -2)  # Q (T, m, m)
+    if selection.model.name == "second-order":
+        return _second_order_regulariser(selection, name, range_, jacobian, values, noise)
     observed = (range_ @ (jacobian @ selection.qdot[..., None]))[..., 0]  # (T, m)
     m = observed.shape[1]
     design = np.concatenate([-(range_ @ values[..., None]), range_], axis=-1)  # (T, m, 1 + m)
@@ -594,6 +596,69 @@ def _posture_regulariser(
     )
     chi = fit.details["velocity_chi"]
     logger.debug("posture regulariser: λ %.3g r2 %.5f chi %.3g", gain, fit.r2, chi)
+    return _Candidate(name, float("nan"), fit, chi, float("nan"), np.eye(m))
+
+
+def _second_order_regulariser(
+    selection: _Selection,
+    name: str,
+    range_: np.ndarray,
+    jacobian: np.ndarray,
+    values: np.ndarray,
+    noise: np.ndarray,
+) -> _Candidate | None:
+    """The regulariser of an acceleration-resolved stack (TSID's posture, or its null-space
+    damping, kp = 0): Q S q̈ = −kp Q S q − kd Q S q̇ + Q (kp q_ref), linear in (kp, kd,
+    kp q_ref); accelerations are the derivative of the filtered velocity. The velocity
+    regressor carries noise, so kd comes out low (errors in variables: 22 % on pd-reach);
+    correcting with the noise draws overshot (a spurious kp), so it is not done."""
+    settings = selection.context.settings
+    dt = selection.dt
+    qddot = np.gradient(selection.qdot, dt, axis=0)
+    observed = (range_ @ (jacobian @ qddot[..., None]))[..., 0]  # (T, m)
+    speed = (range_ @ (jacobian @ selection.qdot[..., None]))[..., 0]
+    m = observed.shape[1]
+    design = np.concatenate(
+        [-(range_ @ values[..., None]), -speed[..., None], range_], axis=-1
+    )  # (T, m, 2 + m)
+    if not (np.all(np.isfinite(design)) and np.all(np.isfinite(observed))):
+        return None
+    try:
+        coefficients, *_ = np.linalg.lstsq(design.reshape(-1, 2 + m), observed.ravel(), None)
+        kp, kd = float(coefficients[0]), float(coefficients[1])
+        if kp < 0:  # no stiffness: pure damping, q̈ = −kd q̇ where the tasks leave room
+            design = -speed[..., None]
+            coefficients, *_ = np.linalg.lstsq(design.reshape(-1, 1), observed.ravel(), None)
+            kp, kd = 0.0, float(coefficients[0])
+    except np.linalg.LinAlgError:
+        return None
+    if not kd > 0:
+        return None
+    residual = observed - (design @ coefficients)
+    centred = observed - observed.mean(axis=0)
+    total, cost = float(np.sum(centred * centred)), float(np.sum(residual * residual))
+    if total <= 0:
+        return None
+    accelerations = np.moveaxis(np.gradient(noise, dt, axis=0), -1, 0)  # (draws, T, nv)
+    shown_noise = range_ @ (jacobian @ accelerations[..., None])
+    noise_rms = float(np.sqrt(np.mean(shown_noise**2)))
+    amplitude = float(np.sqrt(total / observed.size))
+    residual_rms = float(np.sqrt(cost / observed.size))
+    expected = np.hypot(noise_rms, settings.model_tolerance * amplitude)
+    target = coefficients[2:] / kp if kp > 0 and len(coefficients) > 1 else values[-1]
+    chi = residual_rms / expected if expected > 0 else float("inf")
+    fit = TaskFit(
+        model="posture-regulariser",
+        target=np.asarray(target),
+        gain=kd,
+        start=values[0],
+        residual_rms=residual_rms,
+        amplitude_rms=amplitude,
+        r2=1.0 - cost / total,
+        parameters=np.asarray(coefficients),
+        details={"kp": kp, "kd": kd, "velocity_chi": chi},
+    )
+    logger.debug("second-order regulariser: kp %.3g kd %.3g r2 %.5f chi %.3g", kp, kd, fit.r2, chi)
     return _Candidate(name, float("nan"), fit, chi, float("nan"), np.eye(m))
 
 

@@ -479,3 +479,16 @@ def test_cmu_walk_with_raised_arms_is_locomotion_not_reaches():
     assert retargeted(CMU_WALK).mean_error < 0.06
     _assert_walk(actions(CMU_WALK))
     _assert_walk(cartesian_actions(CMU_WALK))
+
+
+def test_the_head_is_a_body_point_fitted_but_never_a_reach_or_punch():
+    clip = recording(RIGHT_PUNCHES)
+    trajectories = trajectories_from_recording(clip, choose_skeleton_map(clip).effectors)
+    np.testing.assert_allclose(trajectories.points["head"], clip.joint("Head"))
+    context_points = trajectories_from_context(
+        prepare_identification(retargeted(REACH_CLIP).motion)
+    )
+    assert "head" in context_points.points  # the human library's head candidate
+    report = recognise_actions(trajectories, effectors=("head",))
+    assert report.movements and {m.label for m in report.movements} == {"gesture"}
+    assert all(np.isfinite(m.path_fit.r2) for m in report.movements)

@@ -161,7 +161,8 @@ def test_minimum_jerk_reach_recognised_with_its_timing(seed):
 @pytest.mark.slow
 def test_second_order_stack_hands_and_gains():
     """A PD stack: both hands recognised first, by the second-order model, kp and kd within
-    10 %. (Spurious tasks may follow: the stack's null-space damping is left unexplained.)"""
+    10 %; then its null-space damping, as a second-order posture regulariser, and nothing
+    else (seed 0 used to add the torso orientation before it)."""
     from sotseq.identification import identify_stack
     from sotseq.scenarios import generate
 
@@ -173,6 +174,12 @@ def test_second_order_stack_hands_and_gains():
         assert task.model == "second-order"
         for key in ("kp", "kd"):
             assert task.parameters[key] == pytest.approx(truth[task.name][key], rel=0.1)
+    assert stack.names[2:] == ["posture"]
+    damping = stack.task("posture")
+    assert damping.model == "posture-regulariser"
+    # q̈ = −10 q̇ in the null space; the noisy velocity regressor biases kd low (README)
+    assert 5.0 < damping.parameters["kd"] < 11.0
+    assert damping.parameters["kp"] < 0.3 * damping.parameters["kd"] ** 2  # overdamped
 
 
 def test_only_parts_of_one_feature_replace_each_other(talos):
