@@ -100,12 +100,14 @@ class PointTrajectories:
 
     def local(self, name: str) -> np.ndarray:
         """``(T, 3)`` positions of ``name`` in the heading frame of each instant."""
-        relative = self.points[name] - self.origin
-        c, s = np.cos(self.heading), np.sin(self.heading)
-        return np.column_stack(
-            [c * relative[:, 0] + s * relative[:, 1], -s * relative[:, 0] + c * relative[:, 1],
-             relative[:, 2]]
-        )  # fmt: skip
+        return _into_heading(self.points[name] - self.origin, self.heading)
+
+
+def _into_heading(relative: np.ndarray, heading: np.ndarray | float) -> np.ndarray:
+    """World offsets ``(..., 3)`` turned by −heading about z: x forward, y left, z up."""
+    c, s = np.cos(heading), np.sin(heading)
+    x, y, z = relative[..., 0], relative[..., 1], relative[..., 2]
+    return np.stack([c * x + s * y, -s * x + c * y, z], axis=-1)
 
 
 def _heading_from_forward(forward: np.ndarray) -> np.ndarray:
@@ -132,13 +134,12 @@ def trajectories_from_context(
     data = robot.create_data()
     pin.framesForwardKinematics(robot.model, data, rest_q)
     root = pin.XYZQUATToSE3(rest_q[:7])
+    yaw = float(np.arctan2(root.rotation[1, 0], root.rotation[0, 0]))
     rest = {}
     for name in HANDS:
-        task = context.library[name]
-        frame = getattr(task, "frame_index", None)
+        frame = getattr(context.library[name], "frame_index", None)
         if frame is not None:
-            local = root.rotation.T @ (data.oMf[frame].translation - root.translation)
-            rest[name] = _flatten_heading(local, root.rotation)
+            rest[name] = _into_heading(data.oMf[frame].translation - root.translation, yaw)
     return PointTrajectories(
         times=context.sweep.times,
         points=points,
@@ -147,14 +148,6 @@ def trajectories_from_context(
         rest=rest,
         source=source or context.motion.robot,
     )
-
-
-def _flatten_heading(local: np.ndarray, rotation: np.ndarray) -> np.ndarray:
-    """A root-frame offset written in the heading frame (world axes turned by the yaw)."""
-    world = rotation @ local
-    yaw = float(np.arctan2(rotation[1, 0], rotation[0, 0]))
-    c, s = np.cos(yaw), np.sin(yaw)
-    return np.array([c * world[0] + s * world[1], -s * world[0] + c * world[1], world[2]])
 
 
 def trajectories_from_recording(
