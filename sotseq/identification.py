@@ -572,31 +572,11 @@ def _posture_regulariser(
     gain = float(coefficients[0])
     if not gain > 0:
         return None
-    residual = observed - (design @ coefficients)
-    centred = observed - observed.mean(axis=0)
-    total, cost = float(np.sum(centred * centred)), float(np.sum(residual * residual))
-    if total <= 0:
-        return None
     shown_noise = range_[:, None] @ (jacobian[:, None] @ np.moveaxis(noise, -1, 1)[..., None])
-    noise_rms = float(np.sqrt(np.mean(shown_noise**2)))
-    amplitude = float(np.sqrt(total / observed.size))
-    residual_rms = float(np.sqrt(cost / observed.size))
-    expected = np.hypot(noise_rms, settings.model_tolerance * amplitude)
-    target = coefficients[1:] / gain
-    fit = TaskFit(
-        model="posture-regulariser",
-        target=target,
-        gain=gain,
-        start=values[0],
-        residual_rms=residual_rms,
-        amplitude_rms=amplitude,
-        r2=1.0 - cost / total,
-        parameters=coefficients,
-        details={"velocity_chi": residual_rms / expected if expected > 0 else float("inf")},
-    )
-    chi = fit.details["velocity_chi"]
-    logger.debug("posture regulariser: λ %.3g r2 %.5f chi %.3g", gain, fit.r2, chi)
-    return _Candidate(name, float("nan"), fit, chi, float("nan"), np.eye(m))
+    return _regulariser_candidate(
+        selection, name, observed, design @ coefficients, shown_noise, gain,
+        coefficients[1:] / gain, values[0], coefficients, {},
+    )  # fmt: skip
 
 
 def _second_order_regulariser(
@@ -612,7 +592,6 @@ def _second_order_regulariser(
     kp q_ref); accelerations are the derivative of the filtered velocity. The velocity
     regressor carries noise, so kd comes out low (errors in variables: 22 % on pd-reach);
     correcting with the noise draws overshot (a spurious kp), so it is not done."""
-    settings = selection.context.settings
     dt = selection.dt
     qddot = np.gradient(selection.qdot, dt, axis=0)
     observed = (range_ @ (jacobian @ qddot[..., None]))[..., 0]  # (T, m)
@@ -634,32 +613,52 @@ def _second_order_regulariser(
         return None
     if not kd > 0:
         return None
-    residual = observed - (design @ coefficients)
+    accelerations = np.moveaxis(np.gradient(noise, dt, axis=0), -1, 0)  # (draws, T, nv)
+    shown_noise = range_ @ (jacobian @ accelerations[..., None])
+    target = coefficients[2:] / kp if kp > 0 else values[-1]
+    return _regulariser_candidate(
+        selection, name, observed, design @ coefficients, shown_noise, kd, target, values[0],
+        coefficients, {"kp": kp, "kd": kd},
+    )  # fmt: skip
+
+
+def _regulariser_candidate(
+    selection: _Selection,
+    name: str,
+    observed: np.ndarray,
+    predicted: np.ndarray,
+    shown_noise: np.ndarray,
+    gain: float,
+    target: np.ndarray,
+    start: np.ndarray,
+    coefficients: np.ndarray,
+    details: dict[str, float],
+) -> _Candidate | None:
+    """A fitted regulariser law as a candidate: its residual ``observed − predicted``
+    ``(T, m)`` against the noise the same projection shows, like any candidate's."""
+    residual = observed - predicted
     centred = observed - observed.mean(axis=0)
     total, cost = float(np.sum(centred * centred)), float(np.sum(residual * residual))
     if total <= 0:
         return None
-    accelerations = np.moveaxis(np.gradient(noise, dt, axis=0), -1, 0)  # (draws, T, nv)
-    shown_noise = range_ @ (jacobian @ accelerations[..., None])
     noise_rms = float(np.sqrt(np.mean(shown_noise**2)))
     amplitude = float(np.sqrt(total / observed.size))
     residual_rms = float(np.sqrt(cost / observed.size))
-    expected = np.hypot(noise_rms, settings.model_tolerance * amplitude)
-    target = coefficients[2:] / kp if kp > 0 and len(coefficients) > 1 else values[-1]
+    expected = np.hypot(noise_rms, selection.context.settings.model_tolerance * amplitude)
     chi = residual_rms / expected if expected > 0 else float("inf")
     fit = TaskFit(
         model="posture-regulariser",
         target=np.asarray(target),
-        gain=kd,
-        start=values[0],
+        gain=gain,
+        start=start,
         residual_rms=residual_rms,
         amplitude_rms=amplitude,
         r2=1.0 - cost / total,
         parameters=np.asarray(coefficients),
-        details={"kp": kp, "kd": kd, "velocity_chi": chi},
+        details={**details, "velocity_chi": chi},
     )
-    logger.debug("second-order regulariser: kp %.3g kd %.3g r2 %.5f chi %.3g", kp, kd, fit.r2, chi)
-    return _Candidate(name, float("nan"), fit, chi, float("nan"), np.eye(m))
+    logger.debug("posture regulariser: gain %.3g r2 %.5f chi %.3g %s", gain, fit.r2, chi, details)
+    return _Candidate(name, float("nan"), fit, chi, float("nan"), np.eye(observed.shape[1]))
 
 
 def _part_of(a: Task, b: Task) -> bool:
