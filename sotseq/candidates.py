@@ -12,13 +12,12 @@ their own file to override it.
 
 from __future__ import annotations
 
-import json
 import os
 from collections.abc import Iterator, Sequence
-from pathlib import Path
 from typing import Any
 
 from sotseq.errors import CandidateLibraryError, UnknownTaskError
+from sotseq.jsonfile import read_json
 from sotseq.robots import RobotModel
 from sotseq.tasks import Task, build_task
 
@@ -99,11 +98,5 @@ def load_candidates(
                 f"robot {robot.name!r} has no default candidate library; pass a file"
             )
         path = robot.candidates_path
-    path = Path(path)
-    try:
-        document = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise CandidateLibraryError(f"candidate library {path} does not exist") from None
-    except (OSError, json.JSONDecodeError) as exc:
-        raise CandidateLibraryError(f"cannot read candidate library {path}: {exc}") from exc
+    document = read_json(path, "candidate library", CandidateLibraryError)
     return CandidateLibrary.from_json(robot, document, source=str(path))

@@ -22,7 +22,6 @@ accept, with the residual joint-position error reported per joint.
 
 from __future__ import annotations
 
-import json
 import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -34,6 +33,7 @@ import pinocchio as pin
 
 from sotseq.bvh import Recording
 from sotseq.errors import SotseqError, UnknownNameError
+from sotseq.jsonfile import read_json
 from sotseq.motion import Motion, make_motion
 from sotseq.robots import RobotModel
 
@@ -128,13 +128,7 @@ class SkeletonMap:
 
 def load_skeleton_map(path: str | os.PathLike[str]) -> SkeletonMap:
     """Read a skeleton map file. Raises :class:`SkeletonMapError`."""
-    path = Path(path)
-    try:
-        document = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise SkeletonMapError(f"skeleton map {path} does not exist") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise SkeletonMapError(f"cannot read skeleton map {path}: {exc}") from None
+    document = read_json(path, "skeleton map", SkeletonMapError)
     return SkeletonMap.from_json(document, source=str(path))
 
 

@@ -38,6 +38,7 @@ from scipy.special import logsumexp
 from sotseq.atomic import atomic_write
 from sotseq.errors import SotseqError
 from sotseq.identification import IdentificationContext
+from sotseq.jsonfile import read_json
 from sotseq.motion import Motion
 from sotseq.segmentation import (
     DEFAULT_EFFECTORS,
@@ -262,13 +263,7 @@ def _validate(model: SequenceModel) -> None:
 
 def load_model(path: str | os.PathLike[str]) -> SequenceModel:
     """Read and validate a sequence model file; :class:`ModelFileError` says what is wrong."""
-    path = Path(path)
-    try:
-        document = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise ModelFileError(f"model file {path} does not exist") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ModelFileError(f"cannot read model file {path}: {exc}") from exc
+    document = read_json(path, "model file", ModelFileError)
     return SequenceModel.from_json(document, source=str(path))
 
 
