@@ -19,11 +19,11 @@ from pathlib import Path
 import pinocchio as pin
 from timing import median_seconds
 
-from sotseq.actions import recognise_actions, trajectories_from_context
-from sotseq.bvh import read_bvh
+from sotseq.human.actions import recognise_actions, trajectories_from_context
+from sotseq.human.bvh import read_bvh
+from sotseq.human.retarget import retarget
 from sotseq.identification import prepare_identification
-from sotseq.retarget import retarget
-from sotseq.robots import load_robot
+from sotseq.robots.model import load_robot
 
 DEFAULT_MOCAP = Path(
     os.environ.get(

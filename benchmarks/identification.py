@@ -16,10 +16,10 @@ import json
 from timing import median_seconds
 
 import sotseq
-from sotseq.candidates import load_candidates
 from sotseq.identification import identify_window, prepare_identification
-from sotseq.kinematics import sweep_kinematics
-from sotseq.velocity import estimate_velocity
+from sotseq.identification.velocity import estimate_velocity
+from sotseq.robots.candidates import load_candidates
+from sotseq.robots.kinematics import sweep_kinematics
 
 
 def main() -> None:

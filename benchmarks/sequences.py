@@ -23,7 +23,8 @@ import time
 
 import numpy as np
 
-from sotseq.evaluation import (
+from sotseq.identification import prepare_identification
+from sotseq.reports.evaluation import (
     boundary_f1,
     edit_score,
     f1_at_iou,
@@ -33,11 +34,10 @@ from sotseq.evaluation import (
     online_figures,
     truth_frame_labels,
 )
-from sotseq.identification import prepare_identification
-from sotseq.particle_filter import InstanceParticleFilter
-from sotseq.scenarios import BOXING_LABELS, BOXING_TRANSITIONS, generate
-from sotseq.segmentation import online_decisions, segment_motion
-from sotseq.sequence_model import train_supervised, train_unsupervised, truth_labels
+from sotseq.sequences.particle_filter import InstanceParticleFilter
+from sotseq.sequences.segmentation import online_decisions, segment_motion
+from sotseq.sequences.sequence_model import train_supervised, train_unsupervised, truth_labels
+from sotseq.simulation.scenarios import BOXING_LABELS, BOXING_TRANSITIONS, generate
 
 
 def frame_truth(motion) -> list[str | None]:

@@ -27,8 +27,8 @@ import numpy as np
 
 from service.client import percentile_ms, stream_motion
 from sotseq.identification import identify_stack
-from sotseq.motion_io import motion_to_json
-from sotseq.scenarios import generate
+from sotseq.io.motion_files import motion_to_json
+from sotseq.simulation.scenarios import generate
 
 JSON = {"content-type": "application/json"}
 

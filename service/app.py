@@ -42,27 +42,27 @@ from service.schemas import (
 )
 from service.settings import ServiceSettings
 from sotseq import __version__
-from sotseq.actions import (
+from sotseq.errors import MotionTooLongError, SotseqError, UnknownRobotError
+from sotseq.human.actions import (
     actions_to_json,
     recognise_actions,
     recording_trajectories,
     trajectories_from_context,
 )
-from sotseq.bvh import Recording, parse_bvh
-from sotseq.candidates import CandidateLibrary, load_candidates
-from sotseq.errors import MotionTooLongError, SotseqError, UnknownRobotError
+from sotseq.human.bvh import Recording, parse_bvh
+from sotseq.human.retarget import SkeletonMap, retarget, skeleton_map_named
 from sotseq.identification import (
     IdentificationSettings,
     identify_stack,
     prepare_identification,
     stack_to_json,
 )
+from sotseq.io.motion_files import motion_from_json, motion_to_json
 from sotseq.motion import Motion
-from sotseq.motion_io import motion_from_json, motion_to_json
-from sotseq.retarget import SkeletonMap, retarget, skeleton_map_named
-from sotseq.robots import RobotModel, known_robots, load_robot
-from sotseq.segmentation import segmentation_to_json
-from sotseq.sequence_model import (
+from sotseq.robots.candidates import CandidateLibrary, load_candidates
+from sotseq.robots.model import RobotModel, known_robots, load_robot
+from sotseq.sequences.segmentation import segmentation_to_json
+from sotseq.sequences.sequence_model import (
     DEFAULT_MODEL,
     MODELS_DIR,
     ModelFileError,
@@ -73,7 +73,7 @@ from sotseq.sequence_model import (
     load_model,
     train_model,
 )
-from sotseq.streaming import StreamSegmenter
+from sotseq.sequences.streaming import StreamSegmenter
 
 logger = logging.getLogger(__name__)
 

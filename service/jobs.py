@@ -15,8 +15,8 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
-from sotseq.atomic import atomic_write
 from sotseq.errors import SotseqError
+from sotseq.io.atomic import atomic_write
 
 logger = logging.getLogger(__name__)
 

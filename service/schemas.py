@@ -10,7 +10,7 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from sotseq.sequence_model import DEFAULT_MODEL
+from sotseq.sequences.sequence_model import DEFAULT_MODEL
 
 NAME_PATTERN = r"^[A-Za-z0-9_][A-Za-z0-9_.-]{0,63}$"
 

@@ -5,15 +5,20 @@ Forward: robots, tasks, the stack-of-tasks controller, scenarios, motion files. 
 the method is Hak, Mansard, Stasse, Humanoids 2010.
 """
 
-from sotseq.candidates import CandidateLibrary, load_candidates
-from sotseq.controller import Simulation, StackEntry, StackOfTasksController, StackPhase
 from sotseq.errors import SotseqError
-from sotseq.identification import IdentificationSettings, Stack, identify_stack, stack_to_json
+from sotseq.identification import (
+    IdentificationSettings,
+    Stack,
+    identify_stack,
+    stack_to_json,
+)
+from sotseq.identification.replay import replay_stack
+from sotseq.io.motion_files import read_motion, write_motion
 from sotseq.motion import Motion, make_motion
-from sotseq.motion_io import read_motion, write_motion
-from sotseq.replay import replay_stack
 from sotseq.robots import RobotModel, known_robots, load_robot
-from sotseq.scenarios import SCENARIOS, generate
+from sotseq.robots.candidates import CandidateLibrary, load_candidates
+from sotseq.simulation.controller import Simulation, StackEntry, StackOfTasksController, StackPhase
+from sotseq.simulation.scenarios import SCENARIOS, generate
 
 __version__ = "0.1.0"
 

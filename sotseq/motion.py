@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from sotseq.errors import MotionError, MotionTooLongError, UnknownJointError
-from sotseq.robots import RobotModel
+from sotseq.robots.model import RobotModel
 
 logger = logging.getLogger(__name__)
 

@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from sotseq.robots import RobotModel, load_robot
-from sotseq.scenarios import generate
+from sotseq.robots.model import RobotModel, load_robot
+from sotseq.simulation.scenarios import generate
 
 
 @pytest.fixture(scope="session")

@@ -10,7 +10,7 @@ import inspect
 from typing import Any
 
 from sotseq.errors import CandidateLibraryError, UnknownTaskKindError
-from sotseq.robots import RobotModel
+from sotseq.robots.model import RobotModel
 from sotseq.tasks.com_task import ComTask
 from sotseq.tasks.frame_orientation_task import FrameOrientationTask
 from sotseq.tasks.frame_pose_task import FramePoseTask

@@ -6,7 +6,7 @@ from typing import Any
 
 import numpy as np
 
-from sotseq.robots import RobotModel
+from sotseq.robots.model import RobotModel
 from sotseq.tasks.task import KinematicState, Task
 
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from sotseq.robots import RobotModel
+from sotseq.robots.model import RobotModel
 from sotseq.tasks.frame_orientation_task import reference_chart
 from sotseq.tasks.task import FrameTask, KinematicState
 

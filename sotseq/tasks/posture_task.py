@@ -7,7 +7,7 @@ from typing import Any
 import numpy as np
 
 from sotseq.errors import CandidateLibraryError, UnknownJointError
-from sotseq.robots import RobotModel
+from sotseq.robots.model import RobotModel
 from sotseq.tasks.task import KinematicState, Task
 
 

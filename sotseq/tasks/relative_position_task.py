@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from sotseq.robots import RobotModel
+from sotseq.robots.model import RobotModel
 from sotseq.tasks.task import FrameTask, KinematicState
 
 

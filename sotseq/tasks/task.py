@@ -22,7 +22,7 @@ from typing import Any, ClassVar
 import numpy as np
 import pinocchio as pin
 
-from sotseq.robots import RobotModel
+from sotseq.robots.model import RobotModel
 
 
 class KinematicState:

@@ -1,0 +1,93 @@
+"""Replay: re-simulate a recognised stack and compare it with the observed motion.
+
+This is both the check of an identification (paper §III: imitating is executing the same
+stack) and the imitation output: the recognised constraints are held, the recognised tasks run
+in selection order with their fitted targets and gains, from the observed initial posture.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from sotseq.errors import SotseqError
+from sotseq.identification.identify import Stack
+from sotseq.motion import Motion
+from sotseq.robots.candidates import CandidateLibrary, load_candidates
+from sotseq.robots.kinematics import sweep_kinematics
+from sotseq.robots.model import load_robot
+from sotseq.simulation.controller import StackEntry, StackOfTasksController, StackPhase
+
+CONSTRAINT_GAIN = 50.0  # [1/s] gain that holds contacts and held features in the replay
+
+
+@dataclass(frozen=True)
+class Replay:
+    """A re-simulated stack and its distance to the observed motion.
+
+    Attributes:
+        motion: the replayed motion (same duration and dt, from the observed start).
+        joint_rms: RMS joint error [rad] over frames and non-root joints.
+        feature_rms: task name → RMS distance [feature units] between the replayed and the
+            observed (smoothed) feature trajectories.
+    """
+
+    motion: Motion
+    joint_rms: float
+    feature_rms: dict[str, float]
+
+
+REPLAYABLE = ("exponential", "posture-regulariser")
+
+
+def replay_stack(
+    stack: Stack, observed: Motion, candidates: CandidateLibrary | None = None
+) -> Replay:
+    """Re-simulate ``stack`` from the observed initial posture over the observed window.
+
+    Raises:
+        SotseqError: a task follows another model than the velocity-resolved stack's
+            (exponential tasks, a posture regulariser): the replay controller has no other.
+    """
+    other = [t for t in stack.tasks if t.model not in REPLAYABLE]
+    if other:
+        raise SotseqError(
+            f"replay re-simulates velocity-resolved stacks; {other[0].name!r} follows the "
+            f"{other[0].model} model"
+        )
+    robot = load_robot(stack.robot)
+    library = candidates if candidates is not None else load_candidates(robot)
+    start = round(stack.t_start / observed.dt)
+    stop = round(stack.t_end / observed.dt) + 1
+    reference = (
+        stack.velocity.q[start:stop] if stack.velocity is not None else observed.q[start:stop]
+    )
+    held = tuple(
+        StackEntry(library[c.name], CONSTRAINT_GAIN, held=True)
+        for c in stack.constraints
+        if library[c.name].holdable
+    )
+    entries = held + tuple(StackEntry(library[t.name], t.gain, t.target) for t in stack.tasks)
+    duration = (stop - start - 1) * observed.dt
+    simulation = StackOfTasksController(robot).simulate(
+        [StackPhase(0.0, entries, "replay")],
+        duration,
+        observed.dt,
+        q0=reference[0],
+        contacts=observed.contacts,
+    )
+    replayed = simulation.motion
+    joints = slice(robot.root_nq, None)
+    joint_rms = float(np.sqrt(np.mean((replayed.q[:, joints] - reference[:, joints]) ** 2)))
+    tasks = [library[t.name] for t in stack.tasks]
+    ours = sweep_kinematics(robot, replayed, tasks, jacobians=False).features
+    if stack.sweep is not None:  # the identification's sweep already holds the observed side
+        theirs = {t.name: stack.sweep.features[t.name][start:stop] for t in tasks}
+    else:
+        theirs = sweep_kinematics(robot, replayed, tasks, jacobians=False, q=reference).features
+    feature_rms = {
+        t.name: float(np.sqrt(np.mean(np.sum((ours[t.name] - theirs[t.name]) ** 2, axis=1))))
+        for t in tasks
+    }
+    return Replay(motion=replayed, joint_rms=joint_rms, feature_rms=feature_rms)
