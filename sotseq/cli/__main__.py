@@ -1,0 +1,7 @@
+"""``python -m sotseq.cli``: the same as the installed ``sotseq`` command."""
+
+import sys
+
+from sotseq.cli import main
+
+sys.exit(main())

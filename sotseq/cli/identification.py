@@ -1,0 +1,208 @@
+"""Recognising stacks of tasks: ``identify``, ``projection`` and ``evaluate``.
+
+``identify`` prints the recognised stack of one motion (and optionally writes it as JSON, plots
+its fits and replays it); ``projection`` plots ‖P q̇‖ after projecting out chosen tasks (the
+paper's Fig. 3); ``evaluate`` measures identification accuracy on a seeded scenario set.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+
+from sotseq.cli.options import add_robot_override, split_names
+from sotseq.cli.output import (
+    console,
+    format_vector,
+    new_table,
+    print_written,
+    progress_bar,
+    write_json,
+)
+from sotseq.errors import SotseqError
+from sotseq.identification import (
+    IdentificationSettings,
+    Stack,
+    identify_stack,
+    prepare_identification,
+    projected_motion_norms,
+    stack_to_json,
+)
+from sotseq.identification.replay import replay_stack
+from sotseq.io.motion_files import read_motion, write_motion
+from sotseq.motion import Motion
+from sotseq.reports.evaluation import evaluate_identification
+from sotseq.reports.plotting import plot_identification, plot_minimum_jerk, plot_projection_norms
+from sotseq.robots.candidates import CandidateLibrary, load_candidates
+from sotseq.robots.model import load_robot
+from sotseq.simulation.scenarios import DEFAULT_NOISE, SCENARIOS
+
+STACK_COLUMNS = ("#", "task", "kind", "frame", "target", "convergence", "R²", "explained", "conf.")
+
+
+def add_commands(commands: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Register ``identify``, ``projection`` and ``evaluate``."""
+    identify = commands.add_parser("identify", help="recognise the stack of tasks of a motion")
+    identify.add_argument("motion")
+    _identification_options(identify)
+    identify.add_argument("--candidates", default=None, help="candidate library file")
+    identify.add_argument("-o", "--output", default=None, help="stack JSON file")
+    identify.add_argument("--plot", default=None, help="figure of the fits and projections")
+    identify.add_argument("--replay", default=None, help="re-simulated motion file (imitation)")
+    identify.set_defaults(run=_cmd_identify)
+
+    projection = commands.add_parser(
+        "projection", help="plot ‖P q̇‖ of motions after projecting out tasks (paper Fig. 3)"
+    )
+    projection.add_argument("motions", nargs="+")
+    _identification_options(projection)
+    projection.add_argument("--tasks", required=True, help="comma-separated candidate names")
+    projection.add_argument("-o", "--output", required=True, help="figure file")
+    projection.set_defaults(run=_cmd_projection)
+
+    evaluate = commands.add_parser("evaluate", help="identification accuracy on a scenario set")
+    evaluate.add_argument("--scenario", choices=sorted(SCENARIOS), default="scale")
+    evaluate.add_argument("--n", type=int, default=20, help="motions (seeds seed…seed+n−1)")
+    evaluate.add_argument("--noise", type=float, default=DEFAULT_NOISE, help="σ [rad]")
+    evaluate.add_argument("--seed", type=int, default=0)
+    evaluate.add_argument("--no-replay", action="store_true", help="skip the replay check")
+    evaluate.add_argument("--json", default=None, help="write the figures as JSON")
+    evaluate.set_defaults(run=_cmd_evaluate)
+
+
+def _identification_options(parser: argparse.ArgumentParser) -> None:
+    """The options :func:`_settings` reads, and the robot and contacts of the motion."""
+    add_robot_override(parser)
+    parser.add_argument("--contacts", default=None, help="comma-separated candidate names")
+    parser.add_argument("--window", type=float, default=0.1, help="velocity filter window [s]")
+    parser.add_argument("--noise", type=float, default=None, help="joint noise σ [rad] if known")
+
+
+def _settings(args: argparse.Namespace) -> IdentificationSettings:
+    if args.window <= 0:
+        raise SotseqError(f"--window must be > 0 s, got {args.window}")
+    if args.noise is not None and not (args.noise >= 0 and np.isfinite(args.noise)):
+        raise SotseqError(f"--noise must be a finite σ ≥ 0 [rad], got {args.noise}")
+    return IdentificationSettings(window=args.window, noise_std=args.noise)
+
+
+def _cmd_identify(args: argparse.Namespace) -> int:
+    motion = read_motion(args.motion, robot=args.robot)
+    robot = load_robot(motion.robot)
+    library = load_candidates(robot, args.candidates)
+    stack = identify_stack(
+        motion, library, contacts=split_names(args.contacts), settings=_settings(args)
+    )
+    _print_stack(stack)
+    if args.output:
+        write_json(args.output, stack_to_json(stack))
+    if args.plot:
+        _plot_stack(stack, args.plot, title=str(args.motion))
+    if args.replay:
+        _replay(stack, motion, library, args.replay)
+    return 0
+
+
+def _print_stack(stack: Stack) -> None:
+    table = new_table(f"recognised stack ({stack.t_start:.2f}–{stack.t_end:.2f} s)", STACK_COLUMNS)
+    for task in stack.tasks:
+        table.add_row(
+            str(task.priority),
+            task.name + (f" (≡ {', '.join(task.alternatives)})" if task.alternatives else ""),
+            task.kind,
+            task.frame or "-",
+            format_vector(task.target),
+            task.law,
+            f"{task.r2:.4f}",
+            f"{task.explained:.1%}",
+            f"{task.confidence:.2f}",
+        )
+    console.print(table)
+    held = ", ".join(f"{c.name} ({c.reason})" for c in stack.constraints) or "none"
+    console.print(
+        f"constraints: {held}\nremaining motion after each selection: "
+        + " → ".join(f"{r:.3g}" for r in stack.remaining_ratio)
+        + f"\nunexplained {stack.unexplained:.1%}, confidence {stack.confidence:.2f}, "
+        f"noise σ {stack.noise_std:.2g} rad",
+        highlight=False,
+    )
+
+
+def _plot_stack(stack: Stack, output: str, title: str) -> None:
+    """The fits and projections, then one minimum-jerk figure per human-like reach (the
+    paper's Figs. 8–9), named ``OUTPUT-STEM.TASK.minimum-jerk.SUFFIX``."""
+    plot_identification(stack, output, title=title)
+    print_written(output)
+    for task in stack.tasks:
+        if task.model == "minimum-jerk" and task.fit is not None and stack.sweep is not None:
+            path = Path(output)
+            figure = path.with_name(f"{path.stem}.{task.name}.minimum-jerk{path.suffix}")
+            observed = stack.sweep.features[task.name]
+            plot_minimum_jerk(stack.times, observed, task.fit, figure, title=task.name)
+            print_written(figure)
+
+
+def _replay(stack: Stack, motion: Motion, library: CandidateLibrary, output: str) -> None:
+    """Re-simulate ``stack`` from ``motion``'s start (imitation); write it and its errors."""
+    replay = replay_stack(stack, motion, library)
+    write_motion(replay.motion, output)
+    worst = max(replay.feature_rms.values(), default=0.0)
+    console.print(
+        f"wrote {output}: replay joint RMS {replay.joint_rms:.2e} rad, worst task RMS {worst:.2e}",
+        highlight=False,
+    )
+
+
+def _cmd_projection(args: argparse.Namespace) -> int:
+    curves = {}
+    names = split_names(args.tasks) or []
+    for path in args.motions:
+        motion = read_motion(path, robot=args.robot)
+        context = prepare_identification(motion, settings=_settings(args))
+        contacts = split_names(args.contacts)
+        times, norms = projected_motion_norms(
+            context, names, motion.contacts if contacts is None else contacts
+        )
+        curves[Path(path).stem] = (times, norms[-1])
+        energy = float(np.sum(norms[-1] ** 2) * (times[1] - times[0]))
+        console.print(f"{path}: ∫‖P q̇‖² dt = {energy:.4g}", highlight=False)
+    out = plot_projection_norms(curves, args.output, title=f"projected out: {', '.join(names)}")
+    print_written(out)
+    return 0
+
+
+def _cmd_evaluate(args: argparse.Namespace) -> int:
+    if args.n < 1:
+        raise SotseqError(f"--n must be ≥ 1, got {args.n}")
+    with progress_bar(f"{args.scenario}", total=args.n) as update:
+        report = evaluate_identification(
+            args.scenario,
+            count=args.n,
+            noise=args.noise,
+            first_seed=args.seed,
+            replay=not args.no_replay,
+            progress=update,
+        )
+    summary = report.summary()
+    table = new_table(
+        f"{args.scenario}, {args.n} motions, σ = {args.noise:g} rad", ("figure", "value")
+    )
+    for key, value in summary.items():
+        table.add_row(key, f"{value:.4g}" if isinstance(value, float) else str(value))
+    console.print(table)
+    wrong = [r for r in report.results if not r.exact]
+    for result in wrong:
+        console.print(
+            f"seed {result.seed}: truth {list(result.truth)} recognised {list(result.recognised)}",
+            highlight=False,
+        )
+    if args.json:
+        clean = {
+            k: (None if isinstance(v, float) and not np.isfinite(v) else v)
+            for k, v in summary.items()
+        }
+        document = {"scenario": args.scenario, "noise": args.noise, **clean}
+        write_json(args.json, document, announce=False)
+    return 0
