@@ -24,6 +24,13 @@ logger = logging.getLogger(__name__)
 MOTION_SCHEMA = "sotseq/motion/v1"
 QUATERNION_TOLERANCE = 1e-2  # |‖quat‖ − 1| above this is an error, below it is normalised
 TIMESTAMP_JITTER = 1e-3  # relative spread of timestamp steps tolerated without resampling
+DT_RANGE = (1e-5, 1.0)  # [s] sampling periods accepted: 100 kHz to 1 Hz
+MAX_TIMESTAMP = 1e11  # [s] |t| beyond this is no clock (Unix time is ~1.8e9 s)
+MAX_RESAMPLING_GROWTH = 4  # the uniform grid may hold at most this many times the frames given
+JOINT_LIMIT_MARGIN = (
+    4 * np.pi
+)  # [rad or m] joint values beyond two turns outside limits are refused
+MAX_ROOT_TRANSLATION = 1e4  # [m] a free-flyer root farther from the origin is no motion of ours
 
 
 @dataclass(frozen=True, eq=False)
@@ -72,9 +79,7 @@ def _check_timing(
             step = float(dt)
         except (TypeError, ValueError):
             raise MotionError(f"dt must be a number of seconds, got {dt!r}") from None
-        if not np.isfinite(step) or step <= 0:
-            raise MotionError(f"dt must be a positive finite number of seconds, got {step}")
-        return step, None
+        return _checked_step(step, "dt"), None
     stamps = np.asarray(timestamps, dtype=float)
     if stamps.ndim != 1 or stamps.shape[0] != n_frames:
         raise MotionError(
@@ -83,6 +88,8 @@ def _check_timing(
         )
     if not np.all(np.isfinite(stamps)):
         raise MotionError("timestamps contain NaN or infinite values")
+    if np.max(np.abs(stamps)) > MAX_TIMESTAMP:
+        raise MotionError(f"timestamps must be within ±{MAX_TIMESTAMP:g} s")
     steps = np.diff(stamps)
     if np.any(steps <= 0):
         bad = int(np.argmax(steps <= 0))
@@ -90,14 +97,45 @@ def _check_timing(
             f"timestamps must increase strictly; frame {bad + 1} is at {stamps[bad + 1]} s "
             f"after {stamps[bad]} s"
         )
-    step = float(np.median(steps))
+    step = _checked_step(float(np.median(steps)), "the median timestamp step")
     if np.max(np.abs(steps - step)) <= TIMESTAMP_JITTER * step:
         return step, None
     return step, stamps
 
 
-def _resample(q: np.ndarray, stamps: np.ndarray, step: float) -> np.ndarray:
-    grid = stamps[0] + np.arange(int(np.floor((stamps[-1] - stamps[0]) / step + 1e-9)) + 1) * step
+def _checked_step(step: float, what: str) -> float:
+    low, high = DT_RANGE
+    if not (np.isfinite(step) and low <= step <= high):
+        raise MotionError(f"{what} must be a sampling period in [{low:g}, {high:g}] s, got {step}")
+    return step
+
+
+def _resampled_frames(stamps: np.ndarray, step: float, max_frames: int | None) -> int:
+    """How many frames the uniform grid over ``stamps`` holds; refused when it would explode.
+
+    A few frames with one long gap ([0, 0.001, 0.002, 300] s) would become 300 000 frames:
+    the grid may hold at most :data:`MAX_RESAMPLING_GROWTH` times the frames given, and no
+    more than ``max_frames`` — the limit applies to the motion that will be computed.
+    """
+    count = int(np.floor((stamps[-1] - stamps[0]) / step + 1e-9)) + 1
+    if count > MAX_RESAMPLING_GROWTH * len(stamps):
+        gap = int(np.argmax(np.diff(stamps)))
+        span = stamps[gap + 1] - stamps[gap]
+        raise MotionError(
+            f"timestamps have a gap of {span:.6g} s after frame {gap} ({span / step:.3g} median "
+            f"steps): resampling {len(stamps)} frames onto a uniform {step:.4g} s grid would "
+            f"give {count}"
+        )
+    if max_frames is not None and count > max_frames:
+        raise MotionTooLongError(
+            f"motion resampled onto a uniform {step:.4g} s grid has {count} frames; the limit is "
+            f"{max_frames}"
+        )
+    return count
+
+
+def _resample(q: np.ndarray, stamps: np.ndarray, step: float, count: int) -> np.ndarray:
+    grid = stamps[0] + np.arange(count) * step
     logger.info("resampling %d jittery frames onto a uniform %.4g s grid", len(stamps), step)
     return np.column_stack([np.interp(grid, stamps, column) for column in q.T])
 
@@ -148,6 +186,33 @@ def _map_columns(robot: RobotModel, q: np.ndarray, joint_names: Sequence[str] | 
     return np.hstack([root, joints[:, order]])
 
 
+def _check_ranges(robot: RobotModel, q: np.ndarray) -> None:
+    """Refuse joint values no robot reaches: beyond two turns outside the model's limits.
+
+    Bounded joints may sit up to :data:`JOINT_LIMIT_MARGIN` outside their limits (encoder
+    offsets, unwrapped angles, retargeting); unbounded coordinates (a continuous joint, the
+    free-flyer root) within :data:`MAX_ROOT_TRANSLATION`. Finite but absurd values (1e308)
+    would otherwise reach the numerics and fail there without a reason.
+    """
+    model = robot.model
+    lower = np.asarray(model.lowerPositionLimit, dtype=float)
+    upper = np.asarray(model.upperPositionLimit, dtype=float)
+    bounded = (np.abs(lower) < 1e10) & (np.abs(upper) < 1e10) & (lower <= upper)
+    low = np.where(bounded, lower - JOINT_LIMIT_MARGIN, -MAX_ROOT_TRANSLATION)
+    high = np.where(bounded, upper + JOINT_LIMIT_MARGIN, MAX_ROOT_TRANSLATION)
+    outside = (q < low) | (q > high)
+    if not np.any(outside):
+        return
+    row, col = (int(i) for i in np.argwhere(outside)[0])
+    names = [n for n in model.names[1:] for _ in range(model.joints[model.getJointId(n)].nq)]
+    joint = names[col] if col < len(names) else f"column {col}"
+    reason = "two turns beyond the joint limits" if bounded[col] else "no plausible position"
+    raise MotionError(
+        f"q[{row}, {col}] = {q[row, col]:.6g} ({joint}) is outside "
+        f"[{low[col]:.6g}, {high[col]:.6g}]: {reason}"
+    )
+
+
 def _normalise_root(robot: RobotModel, q: np.ndarray) -> np.ndarray:
     if not robot.has_free_flyer:
         return q
@@ -183,10 +248,13 @@ def make_motion(
         joint_names: the joint order of the non-root columns of ``q``.
         contacts: candidate names held in contact.
         truth: ground truth to carry along.
-        max_frames: reject longer motions (the service's limit).
+        max_frames: reject longer motions (the service's limit), counted after resampling.
 
     Raises:
-        MotionError: the message says which check failed.
+        MotionError: the message says which check failed: shapes, NaN, joint values beyond
+            two turns outside the limits, a period outside :data:`DT_RANGE`, timestamps whose
+            gaps would multiply the frames on resampling.
+        MotionTooLongError: more than ``max_frames`` frames, before or after resampling.
         UnknownJointError: ``joint_names`` contains a joint the robot does not have.
     """
     try:
@@ -206,8 +274,9 @@ def make_motion(
         raise MotionError(f"q contains NaN or infinite values (first at frame {row}, column {col})")
     step, jittery = _check_timing(array.shape[0], dt, timestamps)
     full = _map_columns(robot, array, joint_names)
+    _check_ranges(robot, full)
     if jittery is not None:
-        full = _resample(full, jittery, step)
+        full = _resample(full, jittery, step, _resampled_frames(jittery, step, max_frames))
     full = _normalise_root(robot, full)
     return Motion(
         robot=robot.source,

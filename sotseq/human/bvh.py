@@ -1,10 +1,12 @@
 """Motion-capture recordings in BVH: read them into world joint positions in sotseq's frame.
 
 A BVH file is parsed by ``bvhio`` (its transform hierarchy gives every joint's world position
-per frame). ``bvhio`` trusts its input — a file with fewer frame lines than it declares sends
-its reader into an endless loop — so :func:`check_bvh_text` first checks the layout itself:
-the ``HIERARCHY`` and ``MOTION`` sections, balanced braces, the channel count, and exactly
-``Frames`` lines of one finite number per channel after ``Frame Time``.
+per frame). ``bvhio`` trusts its input — a file that ends before its reader expects sends it
+into an endless loop — so :func:`check_bvh_text` first checks the whole layout, on the lines
+``bvhio`` will read (:func:`bvh_lines`: one line-splitting rule for both): the joint grammar,
+the channels, and exactly ``Frames`` lines of one plain number per channel after ``Frame
+Time``. ``bvhio`` is then given that text with its tokens joined by single spaces, so what was
+checked is what is parsed. Files are read bounded (:func:`sotseq.io.files.read_bounded`).
 
 Positions are returned in metres in sotseq's world (Z up). BVH files are usually Y up with
 the actor facing +Z, so ``up="y"`` maps (x, y, z) to (z, x, y): the actor then faces +x with
@@ -17,6 +19,7 @@ other units (the CMU conversions use about 1/0.45 inch) are scaled to
 
 from __future__ import annotations
 
+import io
 import math
 import os
 import re
@@ -27,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from sotseq.errors import MotionTooLongError, SotseqError, UnknownJointError
+from sotseq.io.files import decode_text, read_bounded
 
 MAX_BVH_BYTES = 200 * 2**20
 MIN_FRAME_TIME = 1e-4  # [s] 10 kHz
@@ -80,56 +84,114 @@ class Recording:
             raise UnknownJointError(name, self.joint_names) from None
 
 
-_MOTION_LINE = re.compile(r"^[ \t]*MOTION[ \t]*\r?$", re.MULTILINE)
-_NUMBER = re.compile(r"^[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$")
+MAX_JOINT_DEPTH = 64  # nesting of JOINT blocks; a skeleton is a dozen deep
+_NUMBER = re.compile(r"^[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$", re.ASCII)
 
 
-def check_bvh_text(text: str, source: str = "BVH") -> tuple[int, float]:
-    """Check a BVH file's layout; return its frame count and frame time.
+def _plain_numbers(values: list[str]) -> bool:
+    """Whether every value is a plain decimal number that stays finite as a double."""
+    return all(map(_NUMBER.match, values)) and all(math.isfinite(float(v)) for v in values)
 
-    Raises:
-        BvhError: with the first problem found (section, braces, channel count, frame count,
-            frame time, non-numeric or non-finite values).
+
+def bvh_lines(text: str) -> list[tuple[int, str]]:
+    """The non-blank lines of a BVH text as ``(line number, stripped line)``.
+
+    One rule for every reader: lines end at ``\\n``, ``\\r\\n`` or ``\\r`` — the universal
+    newlines with which ``bvhio`` reads its file — and a line's tokens are ``line.split()``.
+    (``str.splitlines`` would also break at form feeds, ``\\x1c``–``\\x1e``, ``\\x85`` and
+    U+2028, and the layout checked would not be the one parsed.)
     """
-    parts = _MOTION_LINE.split(text, maxsplit=1)
-    tokens = parts[0].split()
-    if not tokens or tokens[0] != "HIERARCHY":
-        raise BvhError(f"{source} is not a BVH file: it must start with HIERARCHY")
-    if len(parts) < 2:
-        raise BvhError(f"{source} has no MOTION section")
-    motion = parts[1]
-    if "ROOT" not in tokens:
-        raise BvhError(f"{source} has no ROOT joint")
-    if tokens.count("{") != tokens.count("}"):
-        raise BvhError(f"{source}: unbalanced braces in the HIERARCHY section")
-    channels = 0
-    for i, token in enumerate(tokens):
-        if token == "CHANNELS":
-            try:
-                count = int(tokens[i + 1])
-            except (IndexError, ValueError):
-                raise BvhError(f"{source}: a CHANNELS line has no channel count") from None
-            unknown = [n for n in tokens[i + 2 : i + 2 + count] if n not in CHANNEL_NAMES]
-            if unknown:
-                raise BvhError(
-                    f"{source}: unknown channel {unknown[0]!r}; known: {', '.join(CHANNEL_NAMES)}"
-                )
-            channels += count
-    if channels == 0:
-        raise BvhError(f"{source} declares no channels")
-    lines = motion.strip().splitlines()
-    frames_line = lines[0].split() if lines else []
-    if len(frames_line) != 2 or frames_line[0] != "Frames:" or not frames_line[1].isdigit():
-        raise BvhError(f"{source}: MOTION must begin with 'Frames: N'")
-    frames = int(frames_line[1])
-    time_line = lines[1].split() if len(lines) > 1 else []
+    rows = []
+    for number, line in enumerate(io.StringIO(text, newline=None), start=1):
+        stripped = line.strip()
+        if stripped:
+            rows.append((number, stripped))
+    return rows
+
+
+class _Lines:
+    """A cursor over :func:`bvh_lines`, raising :class:`BvhError` at a line that does not fit."""
+
+    def __init__(self, rows: list[tuple[int, str]], source: str) -> None:
+        self.rows = rows
+        self.source = source
+        self.index = 0
+
+    def next(self, what: str) -> list[str]:
+        if self.index >= len(self.rows):
+            raise BvhError(f"{self.source} ends where {what} should follow")
+        self.index += 1
+        return self.rows[self.index - 1][1].split()
+
+    def fail(self, message: str) -> BvhError:
+        number = self.rows[min(self.index, len(self.rows)) - 1][0]
+        return BvhError(f"{self.source}, line {number}: {message}")
+
+    def expect(self, tokens: list[str], what: str) -> None:
+        if self.next(what) != tokens:
+            raise self.fail(f"expected {' '.join(tokens)!r} ({what})")
+
+    def offset(self) -> None:
+        tokens = self.next("OFFSET x y z")
+        if tokens[0] != "OFFSET" or len(tokens) != 4 or not _plain_numbers(tokens[1:]):
+            raise self.fail("expected 'OFFSET x y z' with three finite numbers")
+
+
+def _check_joint(lines: _Lines, depth: int) -> int:
+    """Check one joint block after its ``ROOT``/``JOINT`` line; return its channel count.
+
+    The grammar ``bvhio`` parses: ``{``, ``OFFSET x y z``, ``CHANNELS n name…``, then any
+    number of ``JOINT name`` blocks and ``End Site { OFFSET x y z }``, then ``}``.
+    """
+    if depth > MAX_JOINT_DEPTH:
+        raise lines.fail(f"joints nest more than {MAX_JOINT_DEPTH} deep")
+    lines.expect(["{"], "the joint's opening brace")
+    lines.offset()
+    tokens = lines.next("CHANNELS n …")
     if (
-        len(time_line) != 3
-        or time_line[:2] != ["Frame", "Time:"]
-        or not _NUMBER.match(time_line[2])
+        tokens[0] != "CHANNELS"
+        or len(tokens) < 2
+        or not tokens[1].isascii()
+        or not tokens[1].isdigit()
     ):
-        raise BvhError(f"{source}: 'Frame Time: T' must follow the frame count")
-    frame_time = float(time_line[2])
+        raise lines.fail("expected 'CHANNELS n' followed by n channel names")
+    names = tokens[2:]
+    if int(tokens[1]) != len(names):
+        raise lines.fail(f"CHANNELS declares {tokens[1]} channels but names {len(names)}")
+    unknown = [n for n in names if n not in CHANNEL_NAMES]
+    if unknown:
+        raise lines.fail(f"unknown channel {unknown[0]!r}; known: {', '.join(CHANNEL_NAMES)}")
+    channels = len(names)
+    while True:
+        tokens = lines.next("JOINT, End Site or '}'")
+        if tokens[0] == "JOINT" and len(tokens) >= 2:
+            channels += _check_joint(lines, depth + 1)
+        elif tokens == ["End", "Site"]:
+            lines.expect(["{"], "the end site's opening brace")
+            lines.offset()
+            lines.expect(["}"], "the end site's closing brace")
+        elif tokens == ["}"]:
+            return channels
+        else:
+            raise lines.fail("expected 'JOINT name', 'End Site' or '}'")
+
+
+def _check_frames(lines: _Lines, channels: int) -> tuple[int, float]:
+    """Check the ``MOTION`` section; return the frame count and the frame time [s]."""
+    source = lines.source
+    lines.expect(["MOTION"], "the MOTION section after the hierarchy")
+    tokens = lines.next("'Frames: N'")
+    if (
+        len(tokens) != 2
+        or tokens[0] != "Frames:"
+        or not (tokens[1].isascii() and tokens[1].isdigit())
+    ):
+        raise lines.fail("MOTION must begin with 'Frames: N'")
+    frames = int(tokens[1])
+    tokens = lines.next("'Frame Time: T'")
+    if len(tokens) != 3 or tokens[:2] != ["Frame", "Time:"] or not _NUMBER.match(tokens[2]):
+        raise lines.fail("'Frame Time: T' must follow the frame count")
+    frame_time = float(tokens[2])
     if not MIN_FRAME_TIME <= frame_time <= MAX_FRAME_TIME:
         raise BvhError(
             f"{source}: frame time {frame_time:g} s is outside "
@@ -137,23 +199,49 @@ def check_bvh_text(text: str, source: str = "BVH") -> tuple[int, float]:
         )
     if frames < 2:
         raise BvhError(f"{source} has {frames} frame(s); a motion needs at least 2")
-    rows = [line.split() for line in lines[2:] if line.strip()]
+    rows = lines.rows[lines.index :]
     if len(rows) != frames:
         raise BvhError(f"{source} declares {frames} frames but holds {len(rows)} frame lines")
-    short = next((i for i, row in enumerate(rows) if len(row) != channels), None)
-    if short is not None:
-        raise BvhError(
-            f"{source}: frame {short} holds {len(rows[short])} values; the skeleton has "
-            f"{channels} channels"
-        )
-    values = [value for row in rows for value in row]
-    try:
-        numbers = np.array(values, dtype=float)
-    except ValueError:
-        raise BvhError(f"{source}: the MOTION data holds a non-numeric value") from None
-    if not np.all(np.isfinite(numbers)):
-        raise BvhError(f"{source}: the MOTION data holds a non-finite value")
+    for frame, (number, line) in enumerate(rows):
+        values = line.split()
+        if len(values) != channels:
+            raise BvhError(
+                f"{source}: frame {frame} (line {number}) holds {len(values)} values; the "
+                f"skeleton has {channels} channels"
+            )
+        if not _plain_numbers(values):
+            raise BvhError(
+                f"{source}: frame {frame} (line {number}) holds a non-numeric or non-finite value"
+            )
     return frames, frame_time
+
+
+def check_bvh_text(text: str, source: str = "BVH") -> tuple[int, float]:
+    """Check a BVH text's whole layout, line by line as ``bvhio`` reads it.
+
+    Returns its frame count and frame time [s]. A text that passes is parsed by ``bvhio``
+    without reaching the end of the file early (where its reader loops for ever).
+
+    Raises:
+        BvhError: with the first problem found and its line: the sections, the joint grammar
+            and its depth, channel names and counts, the frame count, the frame time, and
+            exactly ``Frames`` lines of one plain decimal number per channel.
+    """
+    lines = _Lines(bvh_lines(text), source)
+    if not lines.rows or lines.next("HIERARCHY") != ["HIERARCHY"]:
+        raise BvhError(f"{source} is not a BVH file: it must start with HIERARCHY")
+    tokens = lines.next("the ROOT joint")
+    if tokens[0] != "ROOT" or len(tokens) < 2:
+        raise lines.fail("the first joint must be 'ROOT name'")
+    channels = _check_joint(lines, depth=1)
+    if channels == 0:
+        raise BvhError(f"{source} declares no channels")
+    return _check_frames(lines, channels)
+
+
+def _canonical_text(text: str) -> str:
+    """The text ``bvhio`` is given: :func:`bvh_lines` with tokens joined by single spaces."""
+    return "".join(" ".join(line.split()) + "\n" for _, line in bvh_lines(text))
 
 
 def _world_positions(path: Path) -> tuple[list[str], list[int], np.ndarray]:
@@ -225,27 +313,16 @@ def read_bvh(path: str | os.PathLike[str], units: str | float = "auto", up: str 
     """Read a BVH file into world joint positions [m], Z up.
 
     Args:
-        path: the ``.bvh`` file.
+        path: the ``.bvh`` file (a regular file of at most :data:`MAX_BVH_BYTES`).
         units: ``"auto"`` (from the stature), one of :data:`UNITS`, or metres per file unit.
         up: the file's up axis, ``"y"`` (BVH's usual convention) or ``"z"``.
 
     Raises:
-        BvhError: missing, oversized or malformed file; absurd frame time; unknown units or up
-            axis.
+        BvhError: missing, oversized, not a regular file, not UTF-8, or malformed; absurd
+            frame time; unknown units or up axis.
     """
-    path = Path(path)
-    _check_up(up)
-    try:
-        size = path.stat().st_size
-        if size > MAX_BVH_BYTES:
-            raise BvhError(f"{path} is {size} bytes; the limit is {MAX_BVH_BYTES}")
-        text = path.read_text(encoding="utf-8", errors="strict")
-    except FileNotFoundError:
-        raise BvhError(f"BVH file {path} does not exist") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise BvhError(f"cannot read BVH file {path}: {exc}") from None
-    _, frame_time = check_bvh_text(text, source=str(path))
-    return _recording(path, str(path), frame_time, units, up)
+    data = read_bounded(path, MAX_BVH_BYTES, "BVH file", BvhError)
+    return parse_bvh(decode_text(data, f"BVH file {path}", BvhError), str(path), units, up)
 
 
 def parse_bvh(
@@ -255,7 +332,7 @@ def parse_bvh(
     up: str = "y",
     max_frames: int | None = None,
 ) -> Recording:
-    """A BVH document given as text (an upload), read as :func:`read_bvh` reads a file.
+    """A BVH document given as text (an upload, or a file's content).
 
     Raises:
         BvhError: as :func:`read_bvh`.
@@ -266,6 +343,6 @@ def parse_bvh(
     if max_frames is not None and frames > max_frames:
         raise MotionTooLongError(f"{source} has {frames} frames; the limit is {max_frames}")
     with tempfile.TemporaryDirectory(prefix="sotseq-bvh-") as folder:  # bvhio reads files only
-        path = Path(folder) / "upload.bvh"
-        path.write_text(text, encoding="utf-8")
+        path = Path(folder) / "checked.bvh"
+        path.write_text(_canonical_text(text), encoding="utf-8")
         return _recording(path, source, frame_time, units, up)

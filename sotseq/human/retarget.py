@@ -34,7 +34,7 @@ import pinocchio as pin
 from sotseq.data import DATA_DIR
 from sotseq.errors import SotseqError, UnknownNameError
 from sotseq.human.bvh import Recording
-from sotseq.io.json_documents import read_json
+from sotseq.io.files import read_json
 from sotseq.motion import Motion, make_motion
 from sotseq.robots.model import RobotModel
 

@@ -31,6 +31,7 @@ import numpy as np
 
 from sotseq.errors import MotionFileError
 from sotseq.io.atomic import atomic_write
+from sotseq.io.files import MAX_MOTION_FILE_BYTES, decode_text, parse_json, read_bounded
 from sotseq.motion import MOTION_SCHEMA, Motion, make_motion
 from sotseq.robots.model import load_robot
 
@@ -119,12 +120,24 @@ def _write_npz(motion: Motion, path: Path) -> None:
         np.savez_compressed(handle, **arrays)
 
 
-def _read_npz(path: Path, robot: str | None, max_frames: int | None) -> Motion:
+def _npz_arrays(data: bytes, path: Path) -> dict[str, np.ndarray]:
+    """The arrays of an NPZ archive, refused before loading if they would unpack too large."""
     try:
-        with np.load(path, allow_pickle=False) as archive:
-            content = {key: archive[key] for key in archive.files}
+        with zipfile.ZipFile(io.BytesIO(data)) as archive:
+            unpacked = sum(info.file_size for info in archive.infolist())
+        if unpacked > MAX_MOTION_FILE_BYTES:
+            raise MotionFileError(
+                f"NPZ motion {path} unpacks to {unpacked} bytes; the limit is "
+                f"{MAX_MOTION_FILE_BYTES}"
+            )
+        with np.load(io.BytesIO(data), allow_pickle=False) as archive:
+            return {key: archive[key] for key in archive.files}
     except (zipfile.BadZipFile, OSError, ValueError, EOFError) as exc:
-        raise MotionFileError(f"cannot read NPZ motion {path}: {exc}") from exc
+        raise MotionFileError(f"cannot read NPZ motion {path}: {exc}") from None
+
+
+def _read_npz(data: bytes, path: Path, robot: str | None, max_frames: int | None) -> Motion:
+    content = _npz_arrays(data, path)
     document: dict[str, Any] = {}
     for key in ("schema", "robot"):
         if key in content:
@@ -132,17 +145,14 @@ def _read_npz(path: Path, robot: str | None, max_frames: int | None) -> Motion:
     if "q" in content:
         document["q"] = content["q"]
     if "dt" in content:
-        document["dt"] = float(content["dt"]) if content["dt"].size == 1 else content["dt"]
+        document["dt"] = content["dt"].item() if content["dt"].size == 1 else content["dt"]
     if "timestamps" in content:
         document["timestamps"] = content["timestamps"]
     for key in ("joint_names", "contacts"):
         if key in content and content[key].size:
-            document[key] = [str(v) for v in content[key]]
+            document[key] = [str(v) for v in content[key].ravel()]
     if "truth" in content:
-        try:
-            document["truth"] = json.loads(str(content["truth"]))
-        except json.JSONDecodeError as exc:
-            raise MotionFileError(f"'truth' in {path} is not valid JSON: {exc}") from exc
+        document["truth"] = parse_json(str(content["truth"]), f"'truth' in {path}", MotionFileError)
     return motion_from_json(document, robot=robot, max_frames=max_frames)
 
 
@@ -159,11 +169,8 @@ def _write_csv(motion: Motion, path: Path) -> None:
             writer.writerow([repr(float(t)), *(repr(float(v)) for v in row)])
 
 
-def _read_csv(path: Path, robot: str | None, max_frames: int | None) -> Motion:
-    try:
-        text = path.read_text()
-    except (OSError, UnicodeDecodeError) as exc:
-        raise MotionFileError(f"cannot read CSV motion {path}: {exc}") from exc
+def _read_csv(data: bytes, path: Path, robot: str | None, max_frames: int | None) -> Motion:
+    text = decode_text(data, f"CSV motion {path}", MotionFileError)
     meta: dict[str, str] = {}
     lines = []
     for line in text.splitlines():
@@ -178,15 +185,15 @@ def _read_csv(path: Path, robot: str | None, max_frames: int | None) -> Motion:
     header, body = [h.strip() for h in rows[0]], rows[1:]
     if not header or header[0].lower() not in ("time", "t"):
         raise MotionFileError(f"CSV motion {path}: the first column must be 'time' [s]")
-    try:
-        values = np.array([[float(v) for v in row] for row in body], dtype=float)
-    except ValueError as exc:
-        raise MotionFileError(f"CSV motion {path}: non-numeric value ({exc})") from exc
-    if values.ndim != 2 or values.shape[0] == 0 or values.shape[1] != len(header):
-        widths = sorted({len(row) for row in body})
+    widths = sorted({len(row) for row in body})
+    if not body or widths != [len(header)]:
         raise MotionFileError(
             f"CSV motion {path}: rows must have {len(header)} values like the header, got {widths}"
         )
+    try:
+        values = np.array([[float(v) for v in row] for row in body], dtype=float)
+    except ValueError as exc:
+        raise MotionFileError(f"CSV motion {path}: non-numeric value ({exc})") from None
     names = header[1:]
     has_root = tuple(names[: len(ROOT_COLUMNS)]) == ROOT_COLUMNS
     joint_names = names[len(ROOT_COLUMNS) :] if has_root else names
@@ -227,14 +234,10 @@ def read_motion(
     """Read and validate a motion file; ``robot`` overrides the robot the file names."""
     path = Path(path)
     suffix = _format(path)
-    if not path.is_file():
-        raise MotionFileError(f"motion file {path} does not exist")
+    data = read_bounded(path, MAX_MOTION_FILE_BYTES, "motion file", MotionFileError)
     if suffix == ".npz":
-        return _read_npz(path, robot, max_frames)
+        return _read_npz(data, path, robot, max_frames)
     if suffix == ".csv":
-        return _read_csv(path, robot, max_frames)
-    try:
-        document = json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise MotionFileError(f"cannot read JSON motion {path}: {exc}") from exc
+        return _read_csv(data, path, robot, max_frames)
+    document = parse_json(data, f"JSON motion {path}", MotionFileError)
     return motion_from_json(document, robot=robot, max_frames=max_frames)

@@ -17,7 +17,7 @@ from collections.abc import Iterator, Sequence
 from typing import Any
 
 from sotseq.errors import CandidateLibraryError, UnknownTaskError
-from sotseq.io.json_documents import read_json
+from sotseq.io.files import read_json
 from sotseq.robots.model import RobotModel
 from sotseq.tasks import Task, build_task
 

@@ -39,7 +39,7 @@ from sotseq.data import DATA_DIR
 from sotseq.errors import SotseqError
 from sotseq.identification import IdentificationContext
 from sotseq.io.atomic import atomic_write
-from sotseq.io.json_documents import read_json
+from sotseq.io.files import read_json
 from sotseq.motion import Motion
 from sotseq.sequences.segmentation import (
     DEFAULT_EFFECTORS,

@@ -424,20 +424,23 @@ def _motion_text(frames_line: str, time_line: str, data_lines) -> str:
 BAD_TEXTS = {
     "no HIERARCHY": (GOOD.replace("HIERARCHY\n", ""), "it must start with HIERARCHY"),
     "empty": ("", "it must start with HIERARCHY"),
-    "no MOTION": (HEAD, "has no MOTION section"),
-    "no ROOT": (GOOD.replace("ROOT Hips", "JOINT Hips"), "has no ROOT joint"),
+    "no MOTION": (HEAD, "ends where the MOTION section after the hierarchy should follow"),
+    "no ROOT": (
+        GOOD.replace("ROOT Hips", "JOINT Hips"),
+        "line 2: the first joint must be 'ROOT name'",
+    ),
     "unbalanced braces": (
         GOOD.replace("}\nMOTION", "MOTION"),
-        "unbalanced braces in the HIERARCHY",
+        "line 25: expected 'JOINT name', 'End Site' or '}'",
     ),
-    "extra brace": (GOOD.replace("MOTION", "}\nMOTION"), "unbalanced braces in the HIERARCHY"),
+    "extra brace": (GOOD.replace("MOTION", "}\nMOTION"), "line 26: expected 'MOTION'"),
     "channels without count": (
         GOOD.replace(f"CHANNELS 3 {JOINT_CHANNELS}", f"CHANNELS {JOINT_CHANNELS}", 1),
-        "a CHANNELS line has no channel count",
+        "line 9: expected 'CHANNELS n' followed by n channel names",
     ),
     "channel count and labels disagree": (
         GOOD.replace(f"CHANNELS 3 {JOINT_CHANNELS}", "CHANNELS 3 Zrotation Xrotation", 1),
-        "unknown channel 'JOINT'",
+        "line 9: CHANNELS declares 3 channels but names 2",
     ),
     "no Frames line": (
         _motion_text("Frame Time: 0.04", DATA_LINES[0], DATA_LINES[1:]),
@@ -485,7 +488,7 @@ BAD_TEXTS = {
     ),
     "truncated mid-frame": (
         _motion_text("Frames: 3", "Frame Time: 0.04", [*DATA_LINES[:2], "0 0 0 0"]),
-        r"frame 2 holds 4 values; the skeleton has 15 channels",
+        r"frame 2 \(line 31\) holds 4 values; the skeleton has 15 channels",
     ),
     "more values than declared": (
         _motion_text("Frames: 2", "Frame Time: 0.04", DATA_LINES),
@@ -493,15 +496,15 @@ BAD_TEXTS = {
     ),
     "non-numeric value": (
         _motion_text("Frames: 3", "Frame Time: 0.04", [*DATA_LINES[:2], "0 " * 14 + "x"]),
-        "the MOTION data holds a non-numeric value",
+        "holds a non-numeric or non-finite value",
     ),
     "nan value": (
         _motion_text("Frames: 3", "Frame Time: 0.04", [*DATA_LINES[:2], "0 " * 14 + "nan"]),
-        "the MOTION data holds a non-finite value",
+        "holds a non-numeric or non-finite value",
     ),
     "inf value": (
         _motion_text("Frames: 3", "Frame Time: 0.04", ["-inf " + "0 " * 14, *DATA_LINES[1:]]),
-        "the MOTION data holds a non-finite value",
+        "holds a non-numeric or non-finite value",
     ),
     "one frame": (
         _motion_text("Frames: 1", "Frame Time: 0.04", DATA_LINES[:1]),
@@ -542,21 +545,21 @@ def test_missing_file_is_a_bvh_error(tmp_path: Path) -> None:
 
 
 def test_directory_is_a_bvh_error(tmp_path: Path) -> None:
-    with pytest.raises(BvhError, match="cannot read BVH file"):
+    with pytest.raises(BvhError, match="is not a regular file"):
         read_bvh(tmp_path)
 
 
 def test_binary_file_is_a_bvh_error(tmp_path: Path) -> None:
     path = tmp_path / "clip.bvh"
     path.write_bytes(b"\x89PNG\r\n\x1a\n\xff\xfe\x00\x00" + bytes(range(256)))
-    with pytest.raises(BvhError, match=r"cannot read BVH file .*codec can't decode"):
+    with pytest.raises(BvhError, match=r"is not UTF-8 text \(byte 0 is 0x89\)"):
         read_bvh(path)
 
 
 def test_latin1_joint_name_is_a_bvh_error(tmp_path: Path) -> None:
     path = tmp_path / "clip.bvh"
     path.write_bytes(GOOD.replace("Spine", "Hüfte").encode("latin-1"))
-    with pytest.raises(BvhError, match="cannot read BVH file"):
+    with pytest.raises(BvhError, match="is not UTF-8 text"):
         read_bvh(path)
 
 
@@ -566,7 +569,7 @@ def test_oversized_file_is_refused_before_reading(
     path = write(tmp_path, GOOD)
     monkeypatch.setattr(sotseq.human.bvh, "MAX_BVH_BYTES", 100)
     size = len(GOOD.encode())
-    with pytest.raises(BvhError, match=rf"is {size} bytes; the limit is 100$"):
+    with pytest.raises(BvhError, match=r"is larger than the limit of 100 bytes$"):
         read_bvh(path)
     monkeypatch.setattr(sotseq.human.bvh, "MAX_BVH_BYTES", size)
     assert read_bvh(path).n_frames == 3  # a file exactly at the limit is read
@@ -574,7 +577,7 @@ def test_oversized_file_is_refused_before_reading(
 
 def test_check_bvh_text_returns_frames_and_frame_time() -> None:
     assert check_bvh_text(GOOD) == (3, 0.04)
-    with pytest.raises(BvhError, match=r"^clip: 'Frame Time: T'"):
+    with pytest.raises(BvhError, match=r"^clip, line 28: 'Frame Time: T'"):
         check_bvh_text(GOOD.replace("Frame Time: 0.04", "Frame Time: x"), source="clip")
 
 

@@ -86,8 +86,8 @@ def _bad_inputs(talos, q):
         "one frame": (dict(q=q[:1], dt=0.005), r"at least 2 frames, got 1"),
         "empty": (dict(q=np.zeros((0, 39)), dt=0.005), r"the motion is empty"),
         "1-D": (dict(q=q[0], dt=0.005), r"2-D"),
-        "dt zero": (dict(q=q, dt=0.0), r"dt must be a positive"),
-        "dt negative": (dict(q=q, dt=-0.01), r"dt must be a positive"),
+        "dt zero": (dict(q=q, dt=0.0), r"dt must be a sampling period in \[1e-05, 1\] s"),
+        "dt negative": (dict(q=q, dt=-0.01), r"dt must be a sampling period in \[1e-05, 1\] s"),
         "no timing": (dict(q=q), r"needs 'dt' or 'timestamps'"),
         "non-monotonic": (
             dict(q=q[:4], timestamps=[0.0, 0.01, 0.005, 0.02]),

@@ -82,10 +82,15 @@ def test_a_named_skeleton_map_that_does_not_fit_names_the_missing_joints(service
 @pytest.mark.parametrize(
     ("path", "body", "status", "detail"),
     [
-        ("/v1/bvh", {"bvh": "HIERARCHY\nROOT x {"}, 400, "has no MOTION section"),
+        (
+            "/v1/bvh",
+            {"bvh": "HIERARCHY\nROOT x {"},
+            400,
+            "ends where the joint's opening brace should follow",
+        ),
         ("/v1/bvh", {"bvh": "not a bvh"}, 400, "must start with HIERARCHY"),
         ("/v1/bvh", {"bvh": _tiny(3, 0.0)}, 400, "frame time 0 s is outside"),
-        ("/v1/bvh", {"bvh": _tiny(3)[:-7] + "\n"}, 400, "frame 2 holds 6 values"),
+        ("/v1/bvh", {"bvh": _tiny(3)[:-7] + "\n"}, 400, "holds 6 values; the skeleton has"),
         ("/v1/bvh", {"bvh": _tiny(20_001)}, 413, "the limit is 20000"),
         ("/v1/bvh", {"bvh": _tiny(3), "units": "furlong"}, 400, "unknown units 'furlong'"),
         ("/v1/bvh", {"bvh": _tiny(3), "units": -2}, 400, "unit scale must be a positive"),
