@@ -9,8 +9,9 @@ handlers; :func:`build_parser` composes them in the order ``sotseq --help`` list
 - :mod:`~sotseq.cli.human`: ``import-bvh``, ``actions``
 - :mod:`~sotseq.cli.service`: ``serve``
 
-Library errors (:class:`~sotseq.errors.SotseqError`) and unreadable or unwritable files
-(:class:`OSError`) become one line on stderr and exit code 2.
+Library errors (:class:`~sotseq.errors.SotseqError`), unreadable or unwritable files
+(:class:`OSError`) and bad options become one line on stderr and exit code 2; an unexpected
+exception (a defect) one line and exit code 70, its traceback with ``--verbose``.
 """
 
 from __future__ import annotations
@@ -22,15 +23,17 @@ from collections.abc import Sequence
 
 from sotseq import __version__
 from sotseq.cli import human, identification, sequences, service, simulation
+from sotseq.cli.options import OneLineParser
 from sotseq.errors import SotseqError
 
-EXIT_ERROR = 2
+EXIT_ERROR = 2  # bad input, settings or files
+EXIT_INTERNAL = 70  # EX_SOFTWARE: a defect of ours
 COMMAND_GROUPS = (simulation, identification, sequences, human, service)
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``sotseq`` parser: global options, then each group's subcommands in turn."""
-    parser = argparse.ArgumentParser(
+    parser = OneLineParser(
         prog="sotseq", description="Recognise the stack of tasks behind humanoid motions."
     )
     parser.add_argument("--version", action="version", version=f"sotseq {__version__}")
@@ -52,5 +55,24 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return int(args.run(args))
     except (SotseqError, OSError) as exc:
-        print(f"sotseq: error: {exc}", file=sys.stderr)
+        print(f"sotseq: error: {_one_line(exc)}", file=sys.stderr)
         return EXIT_ERROR
+    except (MemoryError, RecursionError) as exc:
+        print(
+            f"sotseq: error: the input is too large or too deep ({type(exc).__name__})",
+            file=sys.stderr,
+        )
+        return EXIT_ERROR
+    except Exception as exc:  # a defect of ours: one line, and the traceback with --verbose
+        if args.verbose:
+            raise
+        print(
+            f"sotseq: internal error: {type(exc).__name__}: {_one_line(exc)} "
+            "(please report it; --verbose shows the traceback)",
+            file=sys.stderr,
+        )
+        return EXIT_INTERNAL
+
+
+def _one_line(error: BaseException) -> str:
+    return " ".join(str(error).split())

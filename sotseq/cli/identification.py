@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sotseq.cli.options import add_robot_override, split_names
+from sotseq.cli.options import COUNT, NOISE, SEED, WINDOW, add_robot_override, split_names
 from sotseq.cli.output import (
     console,
     format_vector,
@@ -21,7 +21,6 @@ from sotseq.cli.output import (
     progress_bar,
     write_json,
 )
-from sotseq.errors import SotseqError
 from sotseq.identification import (
     IdentificationSettings,
     Stack,
@@ -64,9 +63,9 @@ def add_commands(commands: argparse._SubParsersAction[argparse.ArgumentParser]) 
 
     evaluate = commands.add_parser("evaluate", help="identification accuracy on a scenario set")
     evaluate.add_argument("--scenario", choices=sorted(SCENARIOS), default="scale")
-    evaluate.add_argument("--n", type=int, default=20, help="motions (seeds seed…seed+n−1)")
-    evaluate.add_argument("--noise", type=float, default=DEFAULT_NOISE, help="σ [rad]")
-    evaluate.add_argument("--seed", type=int, default=0)
+    evaluate.add_argument("--n", type=COUNT, default=20, help="motions (seeds seed…seed+n−1)")
+    evaluate.add_argument("--noise", type=NOISE, default=DEFAULT_NOISE, help="σ [rad]")
+    evaluate.add_argument("--seed", type=SEED, default=0)
     evaluate.add_argument("--no-replay", action="store_true", help="skip the replay check")
     evaluate.add_argument("--json", default=None, help="write the figures as JSON")
     evaluate.set_defaults(run=_cmd_evaluate)
@@ -76,15 +75,12 @@ def _identification_options(parser: argparse.ArgumentParser) -> None:
     """The options :func:`_settings` reads, and the robot and contacts of the motion."""
     add_robot_override(parser)
     parser.add_argument("--contacts", default=None, help="comma-separated candidate names")
-    parser.add_argument("--window", type=float, default=0.1, help="velocity filter window [s]")
-    parser.add_argument("--noise", type=float, default=None, help="joint noise σ [rad] if known")
+    parser.add_argument("--window", type=WINDOW, default=0.1, help="velocity filter window [s]")
+    parser.add_argument("--noise", type=NOISE, default=None, help="joint noise σ [rad] if known")
 
 
 def _settings(args: argparse.Namespace) -> IdentificationSettings:
-    if args.window <= 0:
-        raise SotseqError(f"--window must be > 0 s, got {args.window}")
-    if args.noise is not None and not (args.noise >= 0 and np.isfinite(args.noise)):
-        raise SotseqError(f"--noise must be a finite σ ≥ 0 [rad], got {args.noise}")
+    """The identification settings of the options (ranges checked by their parser types)."""
     return IdentificationSettings(window=args.window, noise_std=args.noise)
 
 
@@ -174,8 +170,6 @@ def _cmd_projection(args: argparse.Namespace) -> int:
 
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
-    if args.n < 1:
-        raise SotseqError(f"--n must be ≥ 1, got {args.n}")
     with progress_bar(f"{args.scenario}", total=args.n) as update:
         report = evaluate_identification(
             args.scenario,

@@ -9,7 +9,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from sotseq.cli.options import add_robot_override, split_names
+from sotseq.cli.options import SEED, STATES, add_robot_override, split_names
 from sotseq.cli.output import (
     console,
     format_vector,
@@ -42,9 +42,9 @@ def add_commands(commands: argparse._SubParsersAction[argparse.ArgumentParser]) 
     train = commands.add_parser("train", help="train a sequence model (HMM) on demonstrations")
     train.add_argument("demos", nargs="+", help="motion files")
     train.add_argument("--labels", action="store_true", help="supervised, from the demos' truth")
-    train.add_argument("--states", type=int, default=None, help="states (unlabelled training)")
+    train.add_argument("--states", type=STATES, default=None, help="states (unlabelled training)")
     train.add_argument("--effectors", default=None, help="comma-separated candidate names")
-    train.add_argument("--seed", type=int, default=0)
+    train.add_argument("--seed", type=SEED, default=0)
     train.add_argument("-o", "--output", required=True, help="model file (models/NAME.json)")
     train.set_defaults(run=_cmd_train)
 

@@ -7,12 +7,14 @@ from __future__ import annotations
 
 import argparse
 
+from sotseq.cli.options import PORT
+
 
 def add_commands(commands: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Register ``serve``."""
     serve = commands.add_parser("serve", help="run the REST and WebSocket service (uvicorn)")
     serve.add_argument("--host", default="127.0.0.1")
-    serve.add_argument("--port", type=int, default=8000)
+    serve.add_argument("--port", type=PORT, default=8000)
     serve.add_argument("--model-dir", default=None, help="trained models (env SOTSEQ_MODEL_DIR)")
     serve.set_defaults(run=_cmd_serve)
 

@@ -9,9 +9,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from sotseq.cli.options import add_robot_override
+from sotseq.cli.options import COUNT, DURATION, NOISE, SEED, add_robot_override
 from sotseq.cli.output import console, new_table, print_written
-from sotseq.errors import CandidateLibraryError, SotseqError
+from sotseq.errors import CandidateLibraryError
 from sotseq.io.motion_files import read_motion, write_motion
 from sotseq.motion import Motion
 from sotseq.reports.plotting import plot_task_trajectories
@@ -28,13 +28,13 @@ def add_commands(commands: argparse._SubParsersAction[argparse.ArgumentParser]) 
 
     simulate = commands.add_parser("simulate", help="generate a motion from a known stack")
     simulate.add_argument("scenario", choices=sorted(SCENARIOS))
-    simulate.add_argument("--seed", type=int, default=0)
-    simulate.add_argument("--noise", type=float, default=None, help="joint noise σ [rad]")
+    simulate.add_argument("--seed", type=SEED, default=0)
+    simulate.add_argument("--noise", type=NOISE, default=None, help="joint noise σ [rad]")
     simulate.add_argument(
         "--noisy", action="store_true", help=f"add the default noise σ = {DEFAULT_NOISE:g} rad"
     )
-    simulate.add_argument("--duration", type=float, default=None, help="[s]")
-    simulate.add_argument("--count", type=int, default=1, help="instances (seeds seed…)")
+    simulate.add_argument("--duration", type=DURATION, default=None, help="[s]")
+    simulate.add_argument("--count", type=COUNT, default=1, help="instances (seeds seed…)")
     simulate.add_argument("--robot", default="talos")
     simulate.add_argument("-o", "--output", required=True, help="motion file (.npz/.json/.csv)")
     simulate.set_defaults(run=_cmd_simulate)
@@ -72,8 +72,6 @@ def _numbered(path: Path, index: int, count: int) -> Path:
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
     noise = DEFAULT_NOISE if args.noisy and args.noise is None else (args.noise or 0.0)
-    if args.count < 1:
-        raise SotseqError(f"--count must be ≥ 1, got {args.count}")
     output = Path(args.output)
     for i in range(args.count):
         seed = args.seed + i

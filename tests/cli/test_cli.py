@@ -137,9 +137,9 @@ def test_evaluate_prints_figures() -> None:
     [
         (("identify", "absent.npz"), "does not exist"),
         (("identify", "m.npz", "--contacts", "third_foot"), "unknown task 'third_foot'"),
-        (("identify", "m.npz", "--window", "0"), "--window must be > 0"),
-        (("identify", "m.npz", "--noise", "nan"), "--noise must be a finite"),
-        (("evaluate", "--n", "0"), "--n must be ≥ 1"),
+        (("identify", "m.npz", "--window", "0"), "--window: 0 is outside [0.001, 10] s"),
+        (("identify", "m.npz", "--noise", "nan"), "--noise: nan is outside [0, 1] rad"),
+        (("evaluate", "--n", "0"), "--n: 0 is outside [1, 10000]"),
     ],
 )
 def test_identify_errors(tmp_path: Path, args: tuple[str, ...], message: str) -> None:
