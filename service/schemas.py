@@ -6,11 +6,19 @@ segments as the library's documents (``sotseq/stack/v1``, ``sotseq/segments/v1``
 
 from __future__ import annotations
 
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field
 
-from sotseq.sequences.sequence_model import DEFAULT_MODEL
+from sotseq.sequences.segmentation import DEFAULT_EFFECTORS
+from sotseq.sequences.sequence_model import (
+    DEFAULT_MODEL,
+    MAX_DEMONSTRATIONS,
+    MAX_EFFECTORS,
+    MAX_STATES,
+    MODEL_NAME_PATTERN,
+    valid_model_name,
+)
 
 NAME_PATTERN = r"^[A-Za-z0-9_][A-Za-z0-9_.-]{0,63}$"
 
@@ -91,14 +99,33 @@ class ActionsRequest(BaseModel):
     )
 
 
+def _storable_name(name: str) -> str:
+    if not valid_model_name(name):
+        raise ValueError("a model name must not end in '.json'")
+    return name
+
+
 class TrainRequest(BaseModel):
+    """What :func:`~sotseq.sequences.sequence_model.check_training_inputs` checks further."""
+
     model_config = ConfigDict(extra="forbid")
 
-    name: str = Field(pattern=NAME_PATTERN, description="the model's name")
-    demonstrations: list[MotionIn] = Field(min_length=1)
+    name: Annotated[str, AfterValidator(_storable_name)] = Field(
+        pattern=MODEL_NAME_PATTERN,
+        description="the model's name: 1 to 64 letters, digits, '.', '_', '-', starting with a "
+        "letter or a digit, not ending in '.json'",
+    )
+    demonstrations: list[MotionIn] = Field(min_length=1, max_length=MAX_DEMONSTRATIONS)
     labels: bool = Field(default=True, description="supervised, from each demo's truth")
-    states: int | None = Field(default=None, ge=1, le=64, description="for unlabelled training")
-    effectors: list[str] = Field(default_factory=lambda: ["right_hand", "left_hand"])
+    states: int | None = Field(
+        default=None, ge=1, le=MAX_STATES, description="for unlabelled training"
+    )
+    effectors: list[str] = Field(
+        default_factory=lambda: list(DEFAULT_EFFECTORS),
+        min_length=1,
+        max_length=MAX_EFFECTORS,
+        description="candidates whose targets make the features (points: hands, feet, com)",
+    )
     seed: int = Field(default=0, ge=0, le=2**31 - 1)
 
 
@@ -116,13 +143,16 @@ class RobotInfo(BaseModel):
 
 
 class ModelInfo(BaseModel):
+    """A listed model; one whose file cannot be read has only ``name``, ``shipped``, ``error``."""
+
     name: str
-    robot: str
-    labels: list[str]
-    effectors: list[str]
-    supervised: bool
     shipped: bool
-    metadata: dict[str, Any]
+    robot: str | None = None
+    labels: list[str] = Field(default_factory=list)
+    effectors: list[str] = Field(default_factory=list)
+    supervised: bool | None = None
+    metadata: dict[str, Any] = Field(default_factory=dict)
+    error: str | None = Field(default=None, description="why the model file cannot be read")
 
 
 class Job(BaseModel):

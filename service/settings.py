@@ -20,6 +20,8 @@ class ServiceSettings(BaseSettings):
             ``X-API-Key`` header.
         workers: uvicorn worker processes for ``sotseq serve``.
         training_workers: training jobs run at once (the rest wait in the queue).
+        training_queue: training jobs that may wait for a free training worker (each holds
+            its demonstrations in memory); a submission beyond is refused with 503.
         compute_slots: identify/segment requests computed at once per worker (the rest wait);
             streams are not held back by it.
         blas_threads: BLAS threads per worker process.
@@ -34,5 +36,6 @@ class ServiceSettings(BaseSettings):
     api_key: SecretStr | None = None
     workers: int = Field(default=1, ge=1)
     training_workers: int = Field(default=1, ge=1)
+    training_queue: int = Field(default=4, ge=0)
     compute_slots: int = Field(default=1, ge=1)
     blas_threads: int = Field(default=1, ge=1)

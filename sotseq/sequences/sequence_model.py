@@ -25,7 +25,9 @@ from __future__ import annotations
 import itertools
 import json
 import logging
+import math
 import os
+import re
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -36,7 +38,7 @@ from hmmlearn.hmm import GaussianHMM
 from scipy.special import logsumexp
 
 from sotseq.data import DATA_DIR
-from sotseq.errors import SotseqError
+from sotseq.errors import MotionError, SotseqError
 from sotseq.identification import IdentificationContext
 from sotseq.io.atomic import atomic_write
 from sotseq.io.files import read_json
@@ -64,6 +66,10 @@ class UnknownModelError(ModelFileError):
 
 class ModelMismatchError(SotseqError):
     """A model was used on a motion it was not trained for (another robot, other effectors)."""
+
+
+class TrainingInputError(SotseqError):
+    """Demonstrations, labels or settings that a training could not finish with."""
 
 
 @dataclass(frozen=True)
@@ -227,11 +233,18 @@ class SequenceModel:
         except (KeyError, TypeError, ValueError) as exc:
             raise ModelFileError(f"malformed sequence model{where}: {exc!r}") from exc
 
-    def save(self, path: str | os.PathLike[str]) -> Path:
-        """Write the model as JSON, atomically (a reader never sees half a file)."""
+    def save(self, path: str | os.PathLike[str], overwrite: bool = True) -> Path:
+        """Write the model as JSON, atomically (a reader never sees half a file).
+
+        ``overwrite=False``: an existing file is kept and :class:`ModelFileError` raised — also
+        when another writer creates it meanwhile (no second training silently wins).
+        """
         path = Path(path)
-        with atomic_write(path, "w") as handle:
-            json.dump(self.to_json(), handle, indent=1)
+        try:
+            with atomic_write(path, "w", exclusive=not overwrite) as handle:
+                json.dump(self.to_json(), handle, indent=1)
+        except FileExistsError:
+            raise ModelFileError(f"model file {path.name} exists; delete it first") from None
         return path
 
 
@@ -262,10 +275,19 @@ def _validate(model: SequenceModel) -> None:
         raise ModelFileError("covariances must be symmetric positive definite")
 
 
-def load_model(path: str | os.PathLike[str]) -> SequenceModel:
-    """Read and validate a sequence model file; :class:`ModelFileError` says what is wrong."""
-    document = read_json(path, "model file", ModelFileError)
-    return SequenceModel.from_json(document, source=str(path))
+def load_model(path: str | os.PathLike[str], source: str | None = None) -> SequenceModel:
+    """Read and validate a sequence model file; :class:`ModelFileError` says what is wrong.
+
+    ``source``: how errors name the file (default: its path). A service passes the model's
+    name, so that no message shows where its files are.
+    """
+    try:
+        document = read_json(path, "model file", ModelFileError)
+    except ModelFileError as exc:
+        if source is None:
+            raise
+        raise ModelFileError(str(exc).replace(str(path), source)) from None
+    return SequenceModel.from_json(document, source=str(path) if source is None else source)
 
 
 def truth_labels(segmentation: Segmentation, truth: dict[str, Any]) -> list[str]:
@@ -405,11 +427,35 @@ def model_search_path() -> list[Path]:
     return [*folders, *([Path(service)] if service else []), Path("models"), MODELS_DIR]
 
 
-def valid_model_name(name: str) -> bool:
-    """Model names are file stems: letters, digits, '-', '_', '.', not starting with '.'."""
-    import re
+MODEL_NAME_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$"
+"""Names the model store holds: file stems of 1–64 letters, digits, '.', '_', '-', starting with
+a letter or a digit (never hidden, never a path), and not ending in ``.json``."""
 
-    return bool(re.fullmatch(r"[A-Za-z0-9_][A-Za-z0-9_.-]{0,63}", name)) and ".." not in name
+
+def valid_model_name(name: object) -> bool:
+    """Whether ``name`` follows :data:`MODEL_NAME_PATTERN` (and does not end in ``.json``)."""
+    return (
+        isinstance(name, str)
+        and re.fullmatch(MODEL_NAME_PATTERN, name) is not None
+        and not name.lower().endswith(".json")
+    )
+
+
+def check_model_name(name: object) -> str:
+    """``name``, if the store can hold it (:func:`valid_model_name`); else ModelFileError."""
+    if not valid_model_name(name):
+        shown = repr(name)[:80]
+        raise ModelFileError(
+            f"invalid model name {shown}: a model name is 1 to 64 letters, digits, '.', '_' or "
+            "'-', starts with a letter or a digit and does not end in '.json'"
+        )
+    assert isinstance(name, str)
+    return name
+
+
+def model_path(name: str, folder: Path) -> Path:
+    """The file of the model ``name`` in ``folder`` (it need not exist); checks the name."""
+    return folder / f"{check_model_name(name)}.json"
 
 
 def find_model(name: str, folders: Sequence[Path] | None = None) -> Path:
@@ -422,10 +468,9 @@ def find_model(name: str, folders: Sequence[Path] | None = None) -> Path:
         UnknownModelError: no folder holds it (the error lists the known ones).
     """
     folders = model_search_path() if folders is None else list(folders)
-    if not valid_model_name(name) or name.endswith(".json"):
-        raise ModelFileError(f"invalid model name {name!r}")
+    check_model_name(name)
     for folder in folders:
-        candidate = folder / f"{name}.json"
+        candidate = model_path(name, folder)
         if candidate.is_file():
             return candidate
     known = ", ".join(known_models(folders)) or "none"
@@ -433,9 +478,34 @@ def find_model(name: str, folders: Sequence[Path] | None = None) -> Path:
 
 
 def known_models(folders: Sequence[Path] | None = None) -> list[str]:
-    """Names of the model files in ``folders`` (default :func:`model_search_path`)."""
+    """Names of the model files in ``folders`` (default :func:`model_search_path`).
+
+    Only files whose stem is a valid name (:func:`valid_model_name`): not the temporaries of
+    writes in progress or interrupted, nor hidden files.
+    """
     folders = model_search_path() if folders is None else list(folders)
-    return sorted({p.stem for f in folders if f.is_dir() for p in f.glob("*.json")})
+    return sorted(
+        {
+            p.stem
+            for f in folders
+            if f.is_dir()
+            for p in f.glob("*.json")
+            if valid_model_name(p.stem) and p.is_file()
+        }
+    )
+
+
+def delete_model(name: str, folder: Path) -> None:
+    """Delete the model ``name`` from ``folder``, whatever its content (corrupt or not).
+
+    Raises:
+        ModelFileError: the name is invalid.
+        UnknownModelError: ``folder`` holds no such model.
+    """
+    try:
+        model_path(name, folder).unlink()
+    except FileNotFoundError:
+        raise UnknownModelError(f"unknown model {name!r}") from None
 
 
 def resolve_model(name_or_path: str | os.PathLike[str]) -> Path:
@@ -444,6 +514,152 @@ def resolve_model(name_or_path: str | os.PathLike[str]) -> Path:
     if text.endswith(".json") or os.sep in text:
         return Path(text)
     return find_model(text)
+
+
+MAX_DEMONSTRATIONS = 256
+MAX_EFFECTORS = 8
+MAX_STATES = 64  # states of an unlabelled model; distinct labels of a labelled one
+MAX_TRUTH_SEGMENTS = 10_000  # per demonstration
+MAX_LABEL_LENGTH = 64
+POINT_KINDS = ("frame_position", "frame_pose", "com")
+"""Candidate kinds an effector may be: its feature starts with a point in space [m]."""
+
+
+def _is_time(value: object) -> bool:
+    return (
+        isinstance(value, int | float)
+        and not isinstance(value, bool)
+        and math.isfinite(value)
+        and abs(value) < 1e9
+    )
+
+
+def _check_truth(i: int, motion: Motion) -> set[str]:
+    """The labels of demonstration ``i``'s truth; TrainingInputError if it cannot label it."""
+    truth = motion.truth
+    segments = truth.get("segments") if isinstance(truth, dict) else None
+    if not isinstance(segments, list) or not segments:
+        raise TrainingInputError(f"demonstration {i} has no labelled segments (truth)")
+    if len(segments) > MAX_TRUTH_SEGMENTS:
+        raise TrainingInputError(
+            f"demonstration {i} has {len(segments)} truth segments; at most "
+            f"{MAX_TRUTH_SEGMENTS} are accepted"
+        )
+    labels = set()
+    for j, segment in enumerate(segments):
+        where = f"demonstration {i}, truth segment {j}"
+        if not isinstance(segment, dict):
+            raise TrainingInputError(f"{where} is not an object")
+        for key in ("t_start", "t_end"):
+            if key not in segment:
+                raise TrainingInputError(f"{where} has no {key!r} [s]")
+            if not _is_time(segment[key]):
+                raise TrainingInputError(f"{where}: {key!r} must be a finite time [s]")
+        start, end = segment["t_start"], segment["t_end"]
+        if end < start:
+            raise TrainingInputError(f"{where} ends ({end} s) before it starts ({start} s)")
+        if start > motion.duration or end < 0:
+            raise TrainingInputError(
+                f"{where} ({start} s to {end} s) lies outside the motion (0 to "
+                f"{motion.duration:.6g} s)"
+            )
+        label = segment.get("label")
+        if not isinstance(label, str) or not 1 <= len(label) <= MAX_LABEL_LENGTH:
+            raise TrainingInputError(
+                f"{where}: 'label' must be a text of 1 to {MAX_LABEL_LENGTH} characters"
+            )
+        tasks = segment.get("tasks", [])
+        if not isinstance(tasks, list) or not all(
+            isinstance(t, dict) and isinstance(t.get("name"), str) for t in tasks
+        ):
+            raise TrainingInputError(f"{where}: 'tasks' must be a list of tasks with a 'name'")
+        labels.add(label)
+    return labels
+
+
+def _check_effectors(effectors: object, robot: str) -> None:
+    if isinstance(effectors, str) or not isinstance(effectors, Sequence):
+        raise TrainingInputError("effectors must be a list of candidate names")
+    if not 1 <= len(effectors) <= MAX_EFFECTORS:
+        raise TrainingInputError(
+            f"training needs 1 to {MAX_EFFECTORS} effectors (their targets are the features); "
+            f"got {len(effectors)}"
+        )
+    if not all(isinstance(e, str) for e in effectors):
+        raise TrainingInputError("effectors must be candidate names (texts)")
+    if len(set(effectors)) != len(effectors):
+        raise TrainingInputError(f"effectors must be distinct: {list(effectors)}")
+    from sotseq.robots.candidates import load_candidates
+    from sotseq.robots.model import load_robot
+
+    library = load_candidates(load_robot(robot))
+    library.check(list(effectors))
+    for name in effectors:
+        task = library[name]
+        if task.kind not in POINT_KINDS or task.target_dim < 3:
+            raise TrainingInputError(
+                f"effector {name!r} is a {task.kind} task of dimension {task.target_dim}; "
+                f"effectors are points in space (candidates of kind {', '.join(POINT_KINDS)})"
+            )
+
+
+def check_training_inputs(
+    motions: Sequence[Motion],
+    name: str,
+    labelled: bool,
+    states: int | None = None,
+    effectors: Sequence[str] = DEFAULT_EFFECTORS,
+) -> None:
+    """Raise unless :func:`train_model` can finish on these inputs (before any heavy work).
+
+    Checks the name (:func:`check_model_name`); 1 to :data:`MAX_DEMONSTRATIONS` demonstrations,
+    all of one robot, each long enough for one segment; 1 to :data:`MAX_EFFECTORS` distinct
+    effectors that the robot's candidate library holds, each a point (:data:`POINT_KINDS`);
+    labelled: every demonstration's truth segments (``t_start``, ``t_end`` finite times [s]
+    within the motion, ``label`` a text, ``tasks`` a list), at most :data:`MAX_STATES` distinct
+    labels; unlabelled: 1 to :data:`MAX_STATES` states. What remains is what only the training
+    can tell (enough segments for the states).
+
+    Raises:
+        ModelFileError: the name is invalid.
+        TrainingInputError, UnknownTaskError: the first problem found, saying where.
+    """
+    check_model_name(name)
+    if not isinstance(motions, Sequence) or not motions:
+        raise TrainingInputError("training needs at least one demonstration")
+    if len(motions) > MAX_DEMONSTRATIONS:
+        raise TrainingInputError(
+            f"{len(motions)} demonstrations; at most {MAX_DEMONSTRATIONS} are accepted"
+        )
+    robot = motions[0].robot
+    for i, motion in enumerate(motions):
+        if motion.robot != robot:
+            raise TrainingInputError(
+                f"demonstrations mix robots: 0 is of {robot!r}, {i} of {motion.robot!r}"
+            )
+    _check_effectors(effectors, robot)
+    if labelled:
+        labels = set().union(*(_check_truth(i, m) for i, m in enumerate(motions)))
+        if len(labels) > MAX_STATES:
+            raise TrainingInputError(
+                f"the truth has {len(labels)} distinct labels; a model has at most "
+                f"{MAX_STATES} states"
+            )
+    elif isinstance(states, bool) or not isinstance(states, int):
+        raise TrainingInputError("unlabelled training needs 'states', a number of states")
+    elif not 1 <= states <= MAX_STATES:
+        raise TrainingInputError(
+            f"unlabelled training needs 1 to {MAX_STATES} states, not {states}"
+        )
+
+    min_duration = SegmentationSettings().min_duration
+    for i, motion in enumerate(motions):
+        minimum = round(min_duration / motion.dt) + 1
+        if motion.n_frames < minimum:
+            raise MotionError(
+                f"demonstration {i} has {motion.n_frames} frames ({motion.duration:.3g} s); "
+                f"segmentation needs at least one segment of {min_duration} s ({minimum} frames)"
+            )
 
 
 def train_model(
@@ -466,22 +682,17 @@ def train_model(
         progress: called with the number of motions segmented so far.
 
     Raises:
-        SotseqError: invalid name, no motions, missing labels or states, too-short motions.
+        SotseqError: what :func:`check_training_inputs` finds (checked first), or fewer
+            segments than states.
     """
     from sotseq import __version__
 
-    if not valid_model_name(name):
-        raise ModelFileError(f"invalid model name {name!r}")
-    if not motions:
-        raise SotseqError("training needs at least one demonstration")
-    if not labelled and (states is None or states < 1):
-        raise SotseqError("unlabelled training needs a number of states ≥ 1")
+    check_training_inputs(motions, name, labelled, states, effectors)
     segmentations, labels = [], []
     for i, motion in enumerate(motions):
         segmentation = segment_motion(motion, effectors=effectors)
         if labelled:
-            if not motion.truth or not motion.truth.get("segments"):
-                raise SotseqError(f"demonstration {i} has no labelled segments (truth)")
+            assert motion.truth is not None  # checked
             labels.append(truth_labels(segmentation, motion.truth))
         segmentations.append(segmentation)
         if progress is not None:
