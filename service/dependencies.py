@@ -8,13 +8,13 @@ compute slots in ``app.state``; the dependencies read them from the app serving 
 from __future__ import annotations
 
 import secrets
-import threading
 from pathlib import Path
 from typing import Annotated, NamedTuple
 
 from fastapi import Depends, Header, HTTPException
 from starlette.requests import HTTPConnection
 
+from service.compute import ComputePool, Deadline
 from service.jobs import JobStore
 from service.settings import ServiceSettings
 from sotseq.errors import UnknownRobotError
@@ -41,15 +41,22 @@ async def get_jobs(connection: HTTPConnection) -> JobStore:
     return jobs
 
 
-async def get_compute_slots(connection: HTTPConnection) -> threading.BoundedSemaphore:
-    """The app's compute slots: hold one for the heavy part of a request (``with slots:``)."""
-    slots: threading.BoundedSemaphore = connection.app.state.compute
+async def get_compute_slots(connection: HTTPConnection) -> ComputePool:
+    """The app's compute slots: run the heavy part of a request with ``await slots.run(...)``."""
+    slots: ComputePool = connection.app.state.compute
     return slots
+
+
+async def get_deadline(connection: HTTPConnection) -> Deadline:
+    """The request's deadline: ``request_timeout`` seconds from now (its body is read)."""
+    settings: ServiceSettings = connection.app.state.settings
+    return Deadline(settings.request_timeout)
 
 
 AppSettings = Annotated[ServiceSettings, Depends(get_settings)]
 TrainingJobs = Annotated[JobStore, Depends(get_jobs)]
-ComputeSlots = Annotated[threading.BoundedSemaphore, Depends(get_compute_slots)]
+ComputeSlots = Annotated[ComputePool, Depends(get_compute_slots)]
+RequestDeadline = Annotated[Deadline, Depends(get_deadline)]
 
 
 async def get_model_folders(settings: AppSettings) -> list[Path]:
@@ -108,7 +115,7 @@ def model_named(name: str, folders: list[Path], in_path: bool = False) -> Stored
         raise HTTPException(404 if in_path else 400, str(exc)) from None
     except ModelFileError as exc:
         raise HTTPException(400, str(exc)) from None
-    return StoredModel(name, load_model(path), path)
+    return StoredModel(name, load_model(path, source=f"{name}.json"), path)
 
 
 def model_in_path(name: str, folders: ModelFolders) -> StoredModel:

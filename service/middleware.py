@@ -1,17 +1,108 @@
-"""ASGI middleware of the service: the request-body size limit."""
+"""ASGI middleware of the service: request ids and the last-resort 500, strict request bodies.
+
+:class:`RequestIds` (outermost) gives every HTTP request an id, sent back in the
+``X-Request-ID`` header; an exception no handler turned into an answer is logged with that id
+and answered as a JSON 500 carrying it. :class:`StrictBody` reads each request body before
+the routes see it, within the size limit, and refuses what no route could read: a body that is
+not JSON, not UTF-8, has ``NaN``/``Infinity`` or numbers beyond a double, integers of more
+than 18 digits, or nests deeper than :data:`MAX_JSON_DEPTH` — so validation errors never
+carry an unrenderable value, and nothing recursive meets a deep document.
+"""
 
 from __future__ import annotations
 
-from fastapi import HTTPException
-from fastapi.responses import JSONResponse
+import email.message
+import logging
+import uuid
+from typing import Any
+
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
+from service.responses import FiniteJSONResponse
+from sotseq.errors import SotseqError
+from sotseq.io.files import parse_json
 
-class BodyLimit:
-    """Reject request bodies over ``limit`` bytes with a 413 and a JSON ``detail``.
+logger = logging.getLogger(__name__)
 
-    (FastAPI's own ``max_body_size`` answers in plain text, outside the API's error contract.)
-    Bodies are counted as they stream in, whether or not a Content-Length announced them.
+MAX_JSON_DEPTH = 32  # nesting of request documents (motions with truth nest 5 deep)
+REQUEST_ID_HEADER = "X-Request-ID"
+
+
+class BodyError(SotseqError):
+    """A request body no route can read (not JSON, not UTF-8, non-finite numbers…)."""
+
+
+def one_line(text: str, limit: int = 500) -> str:
+    """``text`` on one line, at most ``limit`` characters (details are read in logs too)."""
+    flat = " ".join(text.split())
+    return flat if len(flat) <= limit else flat[: limit - 1] + "…"
+
+
+def request_id_of(scope: Scope) -> str | None:
+    """The id :class:`RequestIds` gave the request (None outside it)."""
+    state = scope.get("state")
+    return state.get("request_id") if isinstance(state, dict) else None
+
+
+def json_depth(document: Any) -> int:
+    """How deeply ``document`` nests lists and objects (a scalar is 0); iterative."""
+    deepest = 0
+    pending: list[tuple[Any, int]] = [(document, 0)]
+    while pending:
+        value, depth = pending.pop()
+        if isinstance(value, dict):
+            children: Any = value.values()
+        elif isinstance(value, list):
+            children = value
+        else:
+            continue
+        deepest = max(deepest, depth + 1)
+        if deepest > MAX_JSON_DEPTH:
+            return deepest
+        pending.extend((child, depth + 1) for child in children)
+    return deepest
+
+
+def is_json(content_type: str | None) -> bool:
+    """Whether a request's Content-Type is JSON (none counts as JSON, as FastAPI reads it)."""
+    if not content_type:
+        return True
+    message = email.message.Message()
+    message["content-type"] = content_type
+    subtype = message.get_content_subtype()
+    return message.get_content_maintype() == "application" and (
+        subtype == "json" or subtype.endswith("+json")
+    )
+
+
+def check_json_body(body: bytes) -> None:
+    """Refuse a body :func:`~sotseq.io.files.parse_json` refuses, or one nesting too deep.
+
+    Raises:
+        BodyError: the reason, on one line.
+    """
+    document = parse_json(body, "the request body", BodyError)
+    if json_depth(document) > MAX_JSON_DEPTH:
+        raise BodyError(f"the request body nests deeper than {MAX_JSON_DEPTH} levels")
+
+
+async def _answer(scope: Scope, send: Send, status: int, detail: str, **extra: str) -> None:
+    """Send ``{"detail": detail, **extra}`` with ``status`` (the request is not read)."""
+    response = FiniteJSONResponse({"detail": detail, **extra}, status_code=status)
+    await response(scope, _no_receive, send)
+
+
+async def _no_receive() -> Message:  # pragma: no cover - a Response does not read
+    return {"type": "http.disconnect"}
+
+
+class StrictBody:
+    """Read the whole body (at most ``limit`` bytes: 413 beyond), check it, then pass it on.
+
+    A body over the limit is refused as soon as it is, whether or not a Content-Length
+    announced it (FastAPI's own limit answers in plain text, outside the API's contract). A
+    non-empty body must be JSON (415 for another content type) that :func:`check_json_body`
+    accepts (400 with the reason). The routes then read the same bytes.
     """
 
     def __init__(self, app: ASGIApp, limit: int) -> None:
@@ -21,29 +112,110 @@ class BodyLimit:
         if scope["type"] != "http":
             await self.app(scope, receive, send)
             return
-
-        async def reject(status: int, detail: str) -> None:
-            await JSONResponse({"detail": detail}, status_code=status)(scope, receive, send)
-
-        declared = dict(scope.get("headers", [])).get(b"content-length")
+        headers = dict(scope.get("headers", []))
+        declared = headers.get(b"content-length")
         if declared is not None:
-            try:
-                size = int(declared)
-            except ValueError:
-                await reject(400, "invalid Content-Length header")
+            text = declared.decode("latin-1").strip()
+            if not (text.isdigit() and len(text) <= 18):
+                await _answer(scope, send, 400, "invalid Content-Length header")
                 return
-            if size > self.limit:
-                await reject(413, f"body of {size} bytes; the limit is {self.limit} bytes")
+            if int(text) > self.limit:
+                await _answer(
+                    scope, send, 413, f"body of {int(text)} bytes; the limit is {self.limit} bytes"
+                )
                 return
+        chunks: list[bytes] = []
         received = 0
-
-        async def counted() -> Message:
-            nonlocal received
+        while True:
             message = await receive()
-            if message["type"] == "http.request":
-                received += len(message.get("body", b""))
-                if received > self.limit:  # FastAPI re-raises this to its error handler
-                    raise HTTPException(413, f"body over the limit of {self.limit} bytes")
-            return message
+            if message["type"] == "http.disconnect":
+                return
+            chunk = message.get("body", b"")
+            received += len(chunk)
+            if received > self.limit:
+                await _answer(scope, send, 413, f"body over the limit of {self.limit} bytes")
+                return
+            chunks.append(chunk)
+            if not message.get("more_body", False):
+                break
+        body = b"".join(chunks)
+        del chunks
+        if body:
+            raw_type = headers.get(b"content-type")
+            content_type = raw_type.decode("latin-1") if raw_type is not None else None
+            if not is_json(content_type):
+                await _answer(
+                    scope,
+                    send,
+                    415,
+                    one_line(
+                        f"request bodies are JSON (Content-Type: application/json), "
+                        f"not {content_type!r}"
+                    ),
+                )
+                return
+            try:
+                check_json_body(body)
+            except BodyError as exc:
+                await _answer(scope, send, 400, one_line(str(exc)))
+                return
+        replayed = False
 
-        await self.app(scope, counted, send)
+        async def replay() -> Message:
+            nonlocal replayed
+            if not replayed:
+                replayed = True
+                return {"type": "http.request", "body": body, "more_body": False}
+            return await receive()  # later calls wait for the disconnect, as before
+
+        await self.app(scope, replay, send)
+
+
+class RequestIds:
+    """Give each HTTP request an id (``X-Request-ID``); answer what escaped as a JSON 500.
+
+    The id is generated here (a client's own header is not trusted into logs) and kept in
+    ``scope["state"]["request_id"]`` for the handlers. An exception that reaches this layer is
+    logged with the id and its traceback; the client gets ``{"detail", "request_id"}`` with
+    status 500, or, if the answer had already begun, the connection is closed.
+    """
+
+    def __init__(self, app: ASGIApp) -> None:
+        self.app = app
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        request_id = uuid.uuid4().hex
+        scope.setdefault("state", {})["request_id"] = request_id
+        started = False
+
+        async def send_with_id(message: Message) -> None:
+            nonlocal started
+            if message["type"] == "http.response.start":
+                started = True
+                message = {
+                    **message,
+                    "headers": [
+                        *message.get("headers", []),
+                        (REQUEST_ID_HEADER.lower().encode(), request_id.encode()),
+                    ],
+                }
+            await send(message)
+
+        try:
+            await self.app(scope, receive, send_with_id)
+        except Exception:
+            logger.exception(
+                "request %s (%s %s) failed", request_id, scope.get("method"), scope.get("path")
+            )
+            if started:
+                raise
+            await _answer(
+                scope,
+                send_with_id,
+                500,
+                f"internal error; quote request id {request_id} to the operator",
+                request_id=request_id,
+            )

@@ -1,7 +1,13 @@
-"""Strict JSON answers: the service never sends NaN or infinity, which JSON does not have."""
+"""Strict JSON answers: never NaN or infinity (JSON has neither), always encodable.
+
+Non-finite floats become null; text is sent ASCII-escaped, so a lone surrogate a client put
+in a name (valid in JSON as ``\\ud800``, not encodable as UTF-8) comes back escaped instead
+of failing the answer.
+"""
 
 from __future__ import annotations
 
+import json
 from typing import Any
 
 import numpy as np
@@ -19,8 +25,13 @@ def finite(value: Any) -> Any:
     return value
 
 
+def render_json(content: Any) -> str:
+    """``content`` as strict JSON text: finite numbers, ASCII (escaped) text."""
+    return json.dumps(finite(content), ensure_ascii=True, allow_nan=False, separators=(",", ":"))
+
+
 class FiniteJSONResponse(JSONResponse):
     """Responses are strict JSON: non-finite numbers (e.g. an undefined R²) become null."""
 
     def render(self, content: Any) -> bytes:
-        return super().render(finite(content))
+        return render_json(content).encode("ascii")

@@ -22,9 +22,29 @@ class ServiceSettings(BaseSettings):
         training_workers: training jobs run at once (the rest wait in the queue).
         training_queue: training jobs that may wait for a free training worker (each holds
             its demonstrations in memory); a submission beyond is refused with 503.
-        compute_slots: identify/segment requests computed at once per worker (the rest wait);
-            streams are not held back by it.
+        compute_slots: identify/segment/bvh/actions requests computed at once per worker (the
+            rest wait, up to ``request_timeout``); streams are not held back by it.
         blas_threads: BLAS threads per worker process.
+        request_timeout: [s] deadline of an identify/segment/bvh/actions request, from the
+            moment its body is read: waiting for a compute slot or computing beyond it is a
+            503. A computation past its deadline finishes in the background, holding its
+            slot (threads cannot be stopped); only its answer is dropped.
+        max_request_bytes: estimated peak memory one identify/segment/actions request may
+            need (frames × the robot's and candidates' per-frame arrays, see
+            :mod:`service.compute`); 413 beyond, before any computing. With
+            ``compute_slots`` it bounds the memory of the work in progress.
+        shutdown_timeout: [s] ``sotseq serve`` waits for in-flight requests on SIGTERM before
+            it cancels them and exits (computations in progress are abandoned).
+        max_streams: WebSocket streams open at once per worker; one more gets an ``error``
+            event and close code 1013 (try again later).
+        stream_idle_timeout: [s] a stream receiving no message for this long is closed
+            (``error`` event, code 1008).
+        stream_max_message_bytes: largest stream message read; a longer one is an ``error``
+            event and the stream goes on.
+        stream_max_backlog: messages received but not yet processed on one stream (10 000:
+            50 s at 200 Hz, ~10 MB); beyond, a client sending faster than the stream's rate
+            gets a "too fast" ``error`` event (a server falling behind says so) and close
+            code 1013, instead of a keepalive timeout.
     """
 
     # An empty variable (SOTSEQ_API_KEY= in a compose file) means unset, not an empty key.
@@ -39,3 +59,10 @@ class ServiceSettings(BaseSettings):
     training_queue: int = Field(default=4, ge=0)
     compute_slots: int = Field(default=1, ge=1)
     blas_threads: int = Field(default=1, ge=1)
+    request_timeout: float = Field(default=60.0, gt=0, le=3600)
+    max_request_bytes: int = Field(default=2 * 2**30, ge=2**20)
+    shutdown_timeout: int = Field(default=3, ge=0, le=600)
+    max_streams: int = Field(default=32, ge=1)
+    stream_idle_timeout: float = Field(default=60.0, gt=0)
+    stream_max_message_bytes: int = Field(default=64 * 2**10, ge=1024)
+    stream_max_backlog: int = Field(default=10_000, ge=10)

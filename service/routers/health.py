@@ -11,5 +11,5 @@ router = APIRouter(tags=["service"])
 
 
 @router.get("/health", response_model=Health)
-def health() -> dict[str, str]:
+async def health() -> dict[str, str]:
     return {"status": "ok", "version": __version__}

@@ -6,9 +6,10 @@ from typing import Any
 
 from fastapi import APIRouter, HTTPException
 
-from service.dependencies import AppSettings, ComputeSlots
-from service.errors import ERRORS
-from service.inputs import motion_of, recording_of
+from service.compute import check_memory, off_loop
+from service.dependencies import AppSettings, ComputeSlots, RequestDeadline
+from service.errors import COMPUTE_ERRORS
+from service.inputs import identification_estimate, motion_of, recording_estimate, recording_of
 from service.schemas import ActionsRequest, BvhIn
 from sotseq.human.actions import (
     actions_to_json,
@@ -24,35 +25,64 @@ from sotseq.robots.model import load_robot
 router = APIRouter(tags=["motion capture"])
 
 
-@router.post("/bvh", responses=ERRORS)
-def import_bvh(body: BvhIn, settings: AppSettings, compute: ComputeSlots) -> dict[str, Any]:
+@router.post("/bvh", responses=COMPUTE_ERRORS)
+async def import_bvh(
+    body: BvhIn, settings: AppSettings, compute: ComputeSlots, deadline: RequestDeadline
+) -> dict[str, Any]:
     """Retarget a BVH recording onto the human model: the motion (``sotseq/motion/v1``)
     and the retargeting error per joint."""
-    recording, skeleton = recording_of(body, settings.max_frames)
-    with compute:
+    recording, skeleton = await off_loop(
+        lambda: recording_of(body, settings.max_frames), deadline, "reading the BVH recording"
+    )
+
+    def convert() -> dict[str, Any]:
         result = retarget(recording, load_robot("human"), skeleton)
-    return {"motion": motion_to_json(result.motion), "retargeting": result.report()}
+        return {"motion": motion_to_json(result.motion), "retargeting": result.report()}
+
+    return await compute.run(convert, deadline, "the retargeting")
 
 
-@router.post("/actions", responses=ERRORS)
-def actions(body: ActionsRequest, settings: AppSettings, compute: ComputeSlots) -> dict[str, Any]:
+@router.post("/actions", responses=COMPUTE_ERRORS)
+async def actions(
+    body: ActionsRequest, settings: AppSettings, compute: ComputeSlots, deadline: RequestDeadline
+) -> dict[str, Any]:
     """Movements of a human motion or recording: reaches, punches, walking
     (``sotseq/actions/v1``), with the retargeting report for a retargeted recording."""
     if (body.motion is None) == (body.recording is None):
         raise HTTPException(422, "send exactly one of 'motion' and 'recording'")
-    retargeting = None
-    with compute:
-        if body.recording is not None:
-            recording, skeleton = recording_of(body.recording, settings.max_frames)
+    if body.recording is not None:
+        recording = body.recording
+        parsed, skeleton = await off_loop(
+            lambda: recording_of(recording, settings.max_frames),
+            deadline,
+            "reading the BVH recording",
+        )
+        check_memory(
+            recording_estimate(parsed), settings.max_request_bytes, "analysing this recording"
+        )
+        cartesian = body.cartesian
+
+        def recognise() -> dict[str, Any]:
             trajectories, result = recording_trajectories(
-                recording, load_robot("human"), skeleton, cartesian=body.cartesian
+                parsed, load_robot("human"), skeleton, cartesian=cartesian
             )
             retargeting = result.report() if result is not None else None
-        else:
-            if body.cartesian:
-                raise HTTPException(422, "'cartesian' applies to recordings only")
-            assert body.motion is not None
-            motion = motion_of(body.motion.document(), settings.max_frames)
-            trajectories = trajectories_from_context(prepare_identification(motion))
-        report = recognise_actions(trajectories)
-    return {**actions_to_json(report), "retargeting": retargeting}
+            return {**actions_to_json(recognise_actions(trajectories)), "retargeting": retargeting}
+
+        return await compute.run(recognise, deadline, "the action recognition")
+    if body.cartesian:
+        raise HTTPException(422, "'cartesian' applies to recordings only")
+    assert body.motion is not None
+    document = body.motion.document()
+    motion = await off_loop(
+        lambda: motion_of(document, settings.max_frames), deadline, "reading the motion"
+    )
+    check_memory(
+        identification_estimate(motion), settings.max_request_bytes, "analysing this motion"
+    )
+
+    def recognise_motion() -> dict[str, Any]:
+        trajectories = trajectories_from_context(prepare_identification(motion))
+        return {**actions_to_json(recognise_actions(trajectories)), "retargeting": None}
+
+    return await compute.run(recognise_motion, deadline, "the action recognition")
