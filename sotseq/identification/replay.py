@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sotseq.errors import SotseqError
-from sotseq.identification.identify import Stack
+from sotseq.identification.stack import Stack
 from sotseq.motion import Motion
 from sotseq.robots.candidates import CandidateLibrary, load_candidates
 from sotseq.robots.kinematics import sweep_kinematics

@@ -184,7 +184,7 @@ def test_second_order_stack_hands_and_gains():
 
 def test_only_parts_of_one_feature_replace_each_other(talos):
     """com replaces com_xy, a frame's pose its position; a posture never replaces a task."""
-    from sotseq.identification.identify import _same_feature
+    from sotseq.identification.selection import _same_feature
     from sotseq.robots.candidates import load_candidates
 
     library = load_candidates(talos)
@@ -215,7 +215,7 @@ def test_weighted_ik_posture_regulariser_reported_as_such():
 def test_a_round_prefers_the_part_of_a_feature_and_a_regulariser_over_its_growth(talos):
     """com_xy over com when both fit; com growing from com_xy loses to an adequate
     regulariser (the CoM's height then follows the regulariser); otherwise the best fit."""
-    from sotseq.identification.identify import _Candidate, _choose, _part_of
+    from sotseq.identification.selection import _Candidate, _choose, _part_of
     from sotseq.robots.candidates import load_candidates
 
     library = load_candidates(talos)

@@ -1,0 +1,172 @@
+"""The posture regulariser: a posture task below the others, fitted in the velocity domain.
+
+A regulariser (weighted IK's low-weight posture, a stack's last level, TSID's posture) acts in
+what the tasks above it leave free, which turns as the robot moves: its joint trajectories are
+not a decay along fixed directions, so the task models of
+:mod:`sotseq.identification.task_models` cannot fit them. Its control law, projected onto the
+joint directions still free, is linear in its parameters at every frame instead; one
+least-squares solve over the window fits it:
+
+- first order (velocity-resolved): Q S q̇ = −λ Q S q + Q (λ q_ref) (:func:`_posture_regulariser`);
+- second order (acceleration-resolved): Q S q̈ = −kp Q S q − kd Q S q̇ + Q (kp q_ref)
+  (:func:`_second_order_regulariser`),
+
+with S the posture Jacobian, P the current null-space projector and Q = SP(SP)⁺. The fit's
+residual is judged against the same projection of the noise draws, like any candidate's
+(:func:`_regulariser_fit`).
+"""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+
+from sotseq.identification.task_models import TaskFit
+from sotseq.identification.window import _Window
+
+logger = logging.getLogger(__name__)
+
+
+def _posture_regulariser(
+    window: _Window, name: str, projector: np.ndarray, noise: np.ndarray
+) -> TaskFit | None:
+    """A posture task below the others, q̇ ∋ −λ (q − q_ref), fitted in the velocity domain.
+
+    A regulariser (weighted IK's low-weight posture, a stack's last level) acts in what the
+    tasks above leave free, which turns as the robot moves: its joint trajectories are not a
+    decay along fixed directions, but with Q(t) the projector onto the joint directions still
+    free (Q = SP(SP)⁺, S the posture Jacobian, P the current null-space projector),
+
+        Q S q̇ = −λ Q S q + Q (λ q_ref)
+
+    holds at every frame, linear in (λ, λ q_ref): one least-squares solve over the window.
+    Its residual is compared with the same projection of the noise, like any candidate's.
+
+    Args:
+        window: the window; its task model decides the order (``second-order`` fits
+            :func:`_second_order_regulariser`).
+        name: the posture candidate.
+        projector: ``(T', nv, nv)`` the current null-space projector P.
+        noise: ``(T', nv, draws)`` the noise draws projected by P [rad/s].
+
+    Returns:
+        The fit (gain λ [1/s], target q_ref), or None when no positive gain fits.
+    """
+    settings = window.context.settings
+    jacobian = window.jacobian(name)  # (T, m, nv), constant for a posture
+    values = window.context.sweep.features[name][window.coarse]  # (T, m)
+    # Q = SP(SP)⁺ projects onto the range of SP, which is that of SPSᵀ (P is a symmetric
+    # projector): an eigendecomposition of an m × m matrix instead of a pseudo-inverse
+    gram = jacobian @ projector @ np.swapaxes(jacobian, -1, -2)
+    eigenvalues, vectors = np.linalg.eigh(gram)
+    kept = eigenvalues > settings.rcond * np.maximum(eigenvalues[:, -1:], 1e-300)
+    vectors = vectors * kept[:, None, :]
+    range_ = vectors @ np.swapaxes(vectors, -1, -2)  # Q (T, m, m)
+    if window.model.name == "second-order":
+        return _second_order_regulariser(window, range_, jacobian, values, noise)
+    observed = (range_ @ (jacobian @ window.qdot[..., None]))[..., 0]  # (T, m)
+    m = observed.shape[1]
+    design = np.concatenate([-(range_ @ values[..., None]), range_], axis=-1)  # (T, m, 1 + m)
+    if not (np.all(np.isfinite(design)) and np.all(np.isfinite(observed))):
+        return None
+    try:
+        coefficients, *_ = np.linalg.lstsq(design.reshape(-1, 1 + m), observed.ravel(), None)
+    except np.linalg.LinAlgError:  # no regulariser can be told from this window
+        return None
+    gain = float(coefficients[0])
+    if not gain > 0:
+        return None
+    shown_noise = range_[:, None] @ (jacobian[:, None] @ np.moveaxis(noise, -1, 1)[..., None])
+    return _regulariser_fit(
+        window, observed, design @ coefficients, shown_noise, gain,
+        coefficients[1:] / gain, values[0], coefficients, {},
+    )  # fmt: skip
+
+
+def _second_order_regulariser(
+    window: _Window,
+    range_: np.ndarray,
+    jacobian: np.ndarray,
+    values: np.ndarray,
+    noise: np.ndarray,
+) -> TaskFit | None:
+    """The regulariser of an acceleration-resolved stack (TSID's posture, or its null-space
+    damping, kp = 0): Q S q̈ = −kp Q S q − kd Q S q̇ + Q (kp q_ref), linear in (kp, kd,
+    kp q_ref); accelerations are the derivative of the filtered velocity. The velocity
+    regressor carries noise, so kd comes out low (errors in variables: 22 % on pd-reach);
+    correcting with the noise draws overshot (a spurious kp), so it is not done."""
+    dt = window.dt
+    qddot = np.gradient(window.qdot, dt, axis=0)
+    observed = (range_ @ (jacobian @ qddot[..., None]))[..., 0]  # (T, m)
+    speed = (range_ @ (jacobian @ window.qdot[..., None]))[..., 0]
+    m = observed.shape[1]
+    design = np.concatenate(
+        [-(range_ @ values[..., None]), -speed[..., None], range_], axis=-1
+    )  # (T, m, 2 + m)
+    if not (np.all(np.isfinite(design)) and np.all(np.isfinite(observed))):
+        return None
+    try:
+        coefficients, *_ = np.linalg.lstsq(design.reshape(-1, 2 + m), observed.ravel(), None)
+        kp, kd = float(coefficients[0]), float(coefficients[1])
+        if kp < 0:  # no stiffness: pure damping, q̈ = −kd q̇ where the tasks leave room
+            design = -speed[..., None]
+            coefficients, *_ = np.linalg.lstsq(design.reshape(-1, 1), observed.ravel(), None)
+            kp, kd = 0.0, float(coefficients[0])
+    except np.linalg.LinAlgError:
+        return None
+    if not kd > 0:
+        return None
+    accelerations = np.moveaxis(np.gradient(noise, dt, axis=0), -1, 0)  # (draws, T, nv)
+    shown_noise = range_ @ (jacobian @ accelerations[..., None])
+    target = coefficients[2:] / kp if kp > 0 else values[-1]
+    return _regulariser_fit(
+        window, observed, design @ coefficients, shown_noise, kd, target, values[0],
+        coefficients, {"kp": kp, "kd": kd},
+    )  # fmt: skip
+
+
+def _regulariser_fit(
+    window: _Window,
+    observed: np.ndarray,
+    predicted: np.ndarray,
+    shown_noise: np.ndarray,
+    gain: float,
+    target: np.ndarray,
+    start: np.ndarray,
+    coefficients: np.ndarray,
+    details: dict[str, float],
+) -> TaskFit | None:
+    """A fitted regulariser law as a fit (model ``posture-regulariser``): its residual
+    ``observed − predicted`` ``(T, m)`` against ``shown_noise``, the noise draws through the
+    same projection (any layout of draws × T × m), like any candidate's (:meth:`_Window.chi`),
+
+        χ = r / √(σ² + (τ a)²),   R² = 1 − Σ r² / Σ (y − ȳ)²,
+
+    r and a the RMS residual and RMS centred amplitude of y = ``observed``, σ the RMS of
+    ``shown_noise``, τ ``settings.model_tolerance``. χ is kept in ``details["velocity_chi"]``.
+    None when ``observed`` does not move.
+    """
+    residual = observed - predicted
+    centred = observed - observed.mean(axis=0)
+    total, cost = float(np.sum(centred * centred)), float(np.sum(residual * residual))
+    if total <= 0:
+        return None
+    noise_rms = float(np.sqrt(np.mean(shown_noise**2)))
+    amplitude = float(np.sqrt(total / observed.size))
+    residual_rms = float(np.sqrt(cost / observed.size))
+    expected = np.hypot(noise_rms, window.context.settings.model_tolerance * amplitude)
+    chi = residual_rms / expected if expected > 0 else float("inf")
+    fit = TaskFit(
+        model="posture-regulariser",
+        target=np.asarray(target),
+        gain=gain,
+        start=start,
+        residual_rms=residual_rms,
+        amplitude_rms=amplitude,
+        r2=1.0 - cost / total,
+        parameters=np.asarray(coefficients),
+        details={**details, "velocity_chi": chi},
+    )
+    logger.debug("posture regulariser: gain %.3g r2 %.5f chi %.3g %s", gain, fit.r2, chi, details)
+    return fit

@@ -1,0 +1,183 @@
+"""The recognised stack of tasks and its JSON document (``schema: sotseq/stack/v1``).
+
+:class:`Stack` is what identification returns for a motion or a window of it: the recognised
+tasks in selection (priority) order, each with its fitted parameters (:class:`RecognisedTask`),
+the constraints put in the projector before any selection (:class:`HeldConstraint`), and the
+curves of the motion left after each step (paper Fig. 7). :func:`stack_to_json` writes the
+stable data contract of DESIGN.md §4; it leaves out the arrays a document does not carry
+(projected norms, times, the velocity estimate and the kinematics sweep).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from sotseq.errors import UnknownTaskError
+from sotseq.identification.task_models import TaskFit
+from sotseq.identification.velocity import VelocityEstimate
+from sotseq.robots.kinematics import KinematicsSweep
+
+STACK_SCHEMA = "sotseq/stack/v1"
+
+
+@dataclass(frozen=True)
+class RecognisedTask:
+    """One task of a recognised stack.
+
+    Attributes:
+        name, kind, frame, other_frame: the candidate (frames None where not applicable).
+        priority: selection order, 0 first.
+        target: s* in the candidate's feature coordinates (for gaze the fitted point [m]
+            whose depth along ``target_direction`` only the head's translation reveals).
+        gain: λ [1/s].
+        model: the task model that fitted it.
+        residual_rms: fit residual [feature units]; r2: its coefficient of determination.
+        explained: share of the motion (energy of P q̇) its selection removed.
+        confidence: in [0, 1], from the fit quality.
+        alternatives: candidates equivalent to it under the constraints (same null space).
+        target_direction: for gaze, the unit direction of the target from the head.
+        parameters: the model's named parameters (second-order: kp, kd, zeta; minimum-jerk:
+            t0…t3 [s], K1…K3); empty for the exponential, whose gain says it all.
+    """
+
+    name: str
+    kind: str
+    frame: str | None
+    other_frame: str | None
+    priority: int
+    target: np.ndarray
+    gain: float
+    model: str
+    residual_rms: float
+    r2: float
+    explained: float
+    confidence: float
+    alternatives: tuple[str, ...] = ()
+    target_direction: np.ndarray | None = None
+    parameters: dict[str, float] = field(default_factory=dict)
+    fit: TaskFit | None = field(default=None, repr=False, compare=False)
+
+    @property
+    def law(self) -> str:
+        """The fitted convergence law in a few words (λ, PD gains, or minimum-jerk timing)."""
+        if self.model == "second-order":
+            return f"PD kp={self.parameters['kp']:.1f} kd={self.parameters['kd']:.1f}"
+        if self.model == "minimum-jerk":
+            duration = sum(self.parameters[k] for k in ("t1", "t2", "t3"))
+            return f"min-jerk from {self.parameters['t0']:.2f} s over {duration:.2f} s"
+        return f"λ={self.gain:.2f}/s"
+
+
+@dataclass(frozen=True)
+class HeldConstraint:
+    """A constraint put in the projector before selection: a contact, a given constraint or a
+    held feature.
+
+    ``value`` is the feature's mean over the window; ``ratio`` the held test statistic
+    (observed / attainable displacement; nan for given contacts).
+    """
+
+    name: str
+    kind: str
+    reason: str  # "contact" | "given" | "held"
+    value: np.ndarray
+    ratio: float
+
+
+@dataclass(frozen=True)
+class Stack:
+    """The recognised stack of tasks of a motion (or of a window of it).
+
+    Attributes:
+        robot: the robot.
+        tasks: recognised tasks in selection order.
+        constraints: contacts and held features used from the start.
+        remaining_ratio: ``(len(tasks) + 1,)`` energy of P q̇ after the constraints and after
+            each selection, over the energy after the constraints (paper Fig. 7).
+        unexplained: significance of the motion left at the end, as a fraction of that before
+            any selection (projected displacement; 0 when everything is explained).
+        confidence: in [0, 1]: 1 − unexplained, times the weakest task's confidence.
+        noise_std: joint noise σ [rad] used.
+        t_start, t_end: the window [s].
+        projected_norms: ``(len(tasks) + 2, T')`` ‖P q̇‖(t) before any projection, after the
+            constraints and after each selection (paper Figs. 3 and 7), at ``projection_times``.
+        times: ``(T,)`` [s] of the window's frames.
+        projection_times: ``(T',)`` [s], the frames the projections run on.
+        velocity: the velocity estimate (not serialised).
+        sweep: the kinematics sweep (not serialised).
+    """
+
+    robot: str
+    tasks: tuple[RecognisedTask, ...]
+    constraints: tuple[HeldConstraint, ...]
+    remaining_ratio: np.ndarray
+    unexplained: float
+    confidence: float
+    noise_std: float
+    t_start: float
+    t_end: float
+    projected_norms: np.ndarray = field(repr=False)
+    times: np.ndarray = field(repr=False)
+    projection_times: np.ndarray = field(repr=False)
+    velocity: VelocityEstimate | None = field(default=None, repr=False, compare=False)
+    sweep: KinematicsSweep | None = field(default=None, repr=False, compare=False)
+
+    @property
+    def names(self) -> list[str]:
+        return [t.name for t in self.tasks]
+
+    def task(self, name: str) -> RecognisedTask:
+        for recognised in self.tasks:
+            if recognised.name == name:
+                return recognised
+        raise UnknownTaskError(name, self.names)
+
+
+def _stack_json_task(task: RecognisedTask) -> dict[str, Any]:
+    document: dict[str, Any] = {
+        "name": task.name,
+        "kind": task.kind,
+        "frame": task.frame,
+        "priority": task.priority,
+        "target": [float(x) for x in task.target],
+        "gain": float(task.gain),
+        "model": task.model,
+        "residual_rms": float(task.residual_rms),
+        "r2": float(task.r2),
+        "explained": float(task.explained),
+        "confidence": float(task.confidence),
+        "alternatives": list(task.alternatives),
+        "parameters": {k: float(v) for k, v in task.parameters.items()},
+    }
+    if task.other_frame is not None:
+        document["other_frame"] = task.other_frame
+    if task.target_direction is not None:
+        document["target_direction"] = [float(x) for x in task.target_direction]
+    return document
+
+
+def stack_to_json(stack: Stack) -> dict[str, Any]:
+    """The Stack as JSON (``schema: sotseq/stack/v1``)."""
+    return {
+        "schema": STACK_SCHEMA,
+        "robot": stack.robot,
+        "t_start": stack.t_start,
+        "t_end": stack.t_end,
+        "tasks": [_stack_json_task(t) for t in stack.tasks],
+        "constraints": [
+            {
+                "name": c.name,
+                "kind": c.kind,
+                "reason": c.reason,
+                "value": [float(x) for x in c.value],
+            }
+            for c in stack.constraints
+        ],
+        "remaining_ratio": [float(x) for x in stack.remaining_ratio],
+        "unexplained": float(stack.unexplained),
+        "confidence": float(stack.confidence),
+        "noise_std": float(stack.noise_std),
+    }
