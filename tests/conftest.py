@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
+import signal
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -85,3 +88,27 @@ def service(tmp_path_factory):
     yield url, settings
     server.should_exit = True
     thread.join(timeout=10)
+
+
+class HangError(Exception):
+    """A call did not return within its :func:`deadline`."""
+
+
+@contextlib.contextmanager
+def deadline(seconds: float) -> Iterator[None]:
+    """Turn a hang into a failure: SIGALRM raises :class:`HangError` after ``seconds``.
+
+    The signal interrupts pure-Python loops (a parser looping for ever) in the main thread,
+    where pytest runs tests.
+    """
+
+    def expire(signum, frame):
+        raise HangError(f"no answer within {seconds} s")
+
+    previous = signal.signal(signal.SIGALRM, expire)
+    signal.setitimer(signal.ITIMER_REAL, seconds)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)

@@ -59,7 +59,7 @@ def test_simulate_count_and_noise(tmp_path: Path) -> None:
         (("simulate", "scale", "--robot", "hrp2", "-o", "x.npz"), "talos only"),
         (
             ("simulate", "scale", "--noise", "-1", "-o", "x.npz"),
-            "noise σ must be a finite number ≥ 0",
+            "argument --noise: -1 is outside [0, 1] rad",
         ),
         (("simulate", "scale", "-o", "x.bvhx"), "unsupported motion file"),
         (("plot", "m.json", "-o", "x.png"), "cannot read JSON motion"),

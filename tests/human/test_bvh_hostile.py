@@ -6,11 +6,8 @@ lines it reads. A SIGALRM deadline turns a hang into a test failure instead of a
 
 from __future__ import annotations
 
-import contextlib
-import signal
-from collections.abc import Iterator
-
 import pytest
+from conftest import deadline
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from test_bvh import GOOD
@@ -19,24 +16,6 @@ from sotseq.human.bvh import BvhError, bvh_lines, parse_bvh
 
 # Characters str.splitlines() breaks at but universal-newline readline() does not, and others.
 SEPARATORS = ["\x0b", "\x0c", "\x1c", "\x1d", "\x1e", "\x85", "\u2028", "\u2029", "\r", "\x00"]
-
-
-class HangError(Exception):
-    pass
-
-
-@contextlib.contextmanager
-def deadline(seconds: float) -> Iterator[None]:
-    def expire(signum, frame):
-        raise HangError(f"no answer within {seconds} s")
-
-    previous = signal.signal(signal.SIGALRM, expire)
-    signal.setitimer(signal.ITIMER_REAL, seconds)
-    try:
-        yield
-    finally:
-        signal.setitimer(signal.ITIMER_REAL, 0)
-        signal.signal(signal.SIGALRM, previous)
 
 
 def parse_or_refuse(text: str) -> None:
