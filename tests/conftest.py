@@ -5,8 +5,12 @@ from __future__ import annotations
 import contextlib
 import os
 import signal
+import socket
+import threading
+import time
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -44,50 +48,72 @@ MOCAP = _mocap_folder()
 API_KEY = "test-key"
 
 
+def free_port() -> int:
+    """A TCP port free on 127.0.0.1 now."""
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return int(probe.getsockname()[1])
+
+
+def wait_until_up(url: str, seconds: float = 30.0, process: Any = None) -> None:
+    """Wait for ``GET url/health`` to answer 200; a ``process`` that exits first fails it."""
+    import httpx
+
+    limit = time.monotonic() + seconds
+    while True:
+        try:
+            if httpx.get(f"{url}/health", timeout=1).status_code == 200:
+                return
+        except httpx.TransportError:
+            pass
+        if process is not None and process.poll() is not None:
+            raise RuntimeError(f"the service exited with {process.returncode}")
+        if time.monotonic() > limit:
+            raise RuntimeError(f"the service at {url} did not start")
+        time.sleep(0.1)
+
+
+@contextlib.contextmanager
+def serving(extra_routes: Any = None, **overrides: Any) -> Iterator[str]:
+    """The real service with settings ``overrides`` (and ``extra_routes(app)`` added), served
+    by uvicorn on 127.0.0.1 in a thread; yields its URL."""
+    import uvicorn
+
+    from service.app import create_app
+    from service.settings import ServiceSettings
+
+    app = create_app(ServiceSettings(**overrides))
+    if extra_routes is not None:
+        extra_routes(app)
+    port = free_port()
+    server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning"))
+    thread = threading.Thread(target=server.run, daemon=True)
+    thread.start()
+    url = f"http://127.0.0.1:{port}"
+    try:
+        wait_until_up(url)
+        yield url
+    finally:
+        server.should_exit = True
+        thread.join(timeout=10)
+
+
 @pytest.fixture(scope="session")
 def service(tmp_path_factory):
     """The real service, served by uvicorn on 127.0.0.1 in a thread, for the whole session.
 
     Yields ``(base_url, settings)``; the API key is :data:`API_KEY`, models go to a temp dir.
     """
-    import socket
-    import threading
-    import time
-
-    import httpx
-    import uvicorn
-
-    from service.app import create_app
     from service.settings import ServiceSettings
 
-    settings = ServiceSettings(
+    overrides = dict(
         model_dir=tmp_path_factory.mktemp("models"),
         api_key=API_KEY,
         max_frames=20_000,
         max_body_bytes=8 * 2**20,
     )
-    with socket.socket() as probe:
-        probe.bind(("127.0.0.1", 0))
-        port = probe.getsockname()[1]
-    server = uvicorn.Server(
-        uvicorn.Config(create_app(settings), host="127.0.0.1", port=port, log_level="warning")
-    )
-    thread = threading.Thread(target=server.run, daemon=True)
-    thread.start()
-    url = f"http://127.0.0.1:{port}"
-    deadline = time.monotonic() + 30
-    while True:
-        try:
-            if httpx.get(f"{url}/health", timeout=1).status_code == 200:
-                break
-        except httpx.TransportError:
-            pass
-        if time.monotonic() > deadline:
-            raise RuntimeError("the service did not start")
-        time.sleep(0.1)
-    yield url, settings
-    server.should_exit = True
-    thread.join(timeout=10)
+    with serving(**overrides) as url:
+        yield url, ServiceSettings(**overrides)
 
 
 class HangError(Exception):

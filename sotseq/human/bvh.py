@@ -37,6 +37,7 @@ MIN_FRAME_TIME = 1e-4  # [s] 10 kHz
 MAX_FRAME_TIME = 1.0  # [s] 1 Hz
 NOMINAL_STATURE = 1.50  # [m] joint height span (ankle to head joint) of a 1.7 m adult
 UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001, "inch": 0.0254}
+UNIT_SCALE_RANGE = (1e-6, 1e3)  # [m per file unit] micrometres to kilometres
 PLAUSIBLE_STATURE = (1.2, 2.2)  # [m]
 UP_AXES = ("y", "z")
 CHANNEL_NAMES = tuple(f"{axis}{kind}" for kind in ("position", "rotation") for axis in "XYZ")
@@ -264,8 +265,12 @@ def _unit_scale(
 ) -> tuple[str, float]:
     if not isinstance(units, str):
         scale = float(units)
-        if not (math.isfinite(scale) and scale > 0):
-            raise BvhError(f"unit scale must be a positive number of metres, not {units!r}")
+        low, high = UNIT_SCALE_RANGE
+        if not (math.isfinite(scale) and low <= scale <= high):
+            raise BvhError(
+                f"unit scale must be a positive number of metres per unit in [{low:g}, {high:g}], "
+                f"not {units!r}"
+            )
         return f"{scale:g} m per unit", scale
     if units in UNITS:
         return units, UNITS[units]

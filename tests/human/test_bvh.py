@@ -375,7 +375,11 @@ def test_explicit_units_override_the_stature(tmp_path: Path) -> None:
     ("units", "match"),
     [
         ("furlong", "unknown units 'furlong'; known: auto, m, cm, mm, inch"),
-        (-1.0, "unit scale must be a positive number of metres, not -1.0"),
+        (
+            -1.0,
+            r"unit scale must be a positive number of metres per unit in \[1e-06, 1000\], not -1.0",
+        ),
+        (1e308, "unit scale must be a positive number of metres per unit"),
         (0.0, "unit scale must be a positive number of metres"),
         (float("nan"), "unit scale must be a positive number of metres"),
         (float("inf"), "unit scale must be a positive number of metres"),

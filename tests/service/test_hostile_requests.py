@@ -16,7 +16,6 @@ import contextlib
 import json
 import os
 import signal
-import socket
 import subprocess
 import sys
 import threading
@@ -28,6 +27,7 @@ from typing import Any
 import httpx
 import numpy as np
 import pytest
+from conftest import free_port, serving, wait_until_up
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -37,50 +37,6 @@ TIMEOUT = 5.0  # [s] every hostile request is answered within this
 
 
 # -- servers ---------------------------------------------------------------------------------
-
-
-def free_port() -> int:
-    with socket.socket() as probe:
-        probe.bind(("127.0.0.1", 0))
-        return int(probe.getsockname()[1])
-
-
-def wait_until_up(url: str, seconds: float = 30.0) -> None:
-    deadline = time.monotonic() + seconds
-    while True:
-        try:
-            if httpx.get(f"{url}/health", timeout=1).status_code == 200:
-                return
-        except httpx.TransportError:
-            pass
-        if time.monotonic() > deadline:
-            raise RuntimeError(f"the service at {url} did not start")
-        time.sleep(0.1)
-
-
-@contextlib.contextmanager
-def serving(extra_routes: Any = None, **overrides: Any) -> Iterator[str]:
-    """A service with the settings ``overrides`` (and ``extra_routes(app)`` added), on uvicorn
-    in a thread; yields its URL."""
-    import uvicorn
-
-    from service.app import create_app
-    from service.settings import ServiceSettings
-
-    app = create_app(ServiceSettings(**overrides))
-    if extra_routes is not None:
-        extra_routes(app)
-    port = free_port()
-    server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning"))
-    thread = threading.Thread(target=server.run, daemon=True)
-    thread.start()
-    url = f"http://127.0.0.1:{port}"
-    try:
-        wait_until_up(url)
-        yield url
-    finally:
-        server.should_exit = True
-        thread.join(timeout=10)
 
 
 @pytest.fixture(scope="module")

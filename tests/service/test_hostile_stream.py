@@ -14,9 +14,10 @@ from typing import Any
 
 import pytest
 import websockets
+from conftest import serving
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from test_hostile_requests import deep, nested_object, serving
+from test_hostile_requests import deep, nested_object
 
 from sotseq.robots.model import load_robot
 

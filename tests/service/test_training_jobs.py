@@ -14,7 +14,6 @@ import contextlib
 import json
 import os
 import signal
-import socket
 import subprocess
 import sys
 import threading
@@ -26,10 +25,9 @@ from pathlib import Path
 import httpx
 import numpy as np
 import pytest
-from conftest import API_KEY
+from conftest import API_KEY, free_port, serving, wait_until_up
 
 from service.jobs import INTERRUPTED, JobStore, NameTakenError
-from service.settings import ServiceSettings
 from sotseq.errors import SotseqError
 from sotseq.io.atomic import atomic_write
 from sotseq.io.motion_files import motion_to_json
@@ -48,53 +46,18 @@ KEY = {"X-API-Key": API_KEY}
 SEED = 50  # the boxing demonstration's seed
 
 
-def _free_port() -> int:
-    with socket.socket() as probe:
-        probe.bind(("127.0.0.1", 0))
-        return int(probe.getsockname()[1])
-
-
-def _wait_healthy(url: str, timeout: float = 60.0, process: subprocess.Popen | None = None):
-    deadline = time.monotonic() + timeout
-    while True:
-        try:
-            if httpx.get(f"{url}/health", timeout=1).status_code == 200:
-                return
-        except httpx.TransportError:
-            pass
-        if process is not None and process.poll() is not None:
-            raise RuntimeError(f"the service exited with {process.returncode}")
-        if time.monotonic() > deadline:
-            raise RuntimeError("the service did not start")
-        time.sleep(0.1)
-
-
 @pytest.fixture(scope="module")
 def store(tmp_path_factory):
     """A real service with its own model folder, 1 training worker, 1 job waiting at most.
 
     Yields ``(client, model_dir)``.
     """
-    import uvicorn
-
-    from service.app import create_app
-
     model_dir = tmp_path_factory.mktemp("store")
-    settings = ServiceSettings(
-        model_dir=model_dir, api_key=API_KEY, training_workers=1, training_queue=1
-    )
-    port = _free_port()
-    server = uvicorn.Server(
-        uvicorn.Config(create_app(settings), host="127.0.0.1", port=port, log_level="warning")
-    )
-    thread = threading.Thread(target=server.run, daemon=True)
-    thread.start()
-    url = f"http://127.0.0.1:{port}"
-    _wait_healthy(url)
-    with httpx.Client(base_url=url, timeout=60) as client:
+    with (
+        serving(model_dir=model_dir, api_key=API_KEY, training_workers=1, training_queue=1) as url,
+        httpx.Client(base_url=url, timeout=60) as client,
+    ):
         yield client, model_dir
-    server.should_exit = True
-    thread.join(timeout=10)
 
 
 @pytest.fixture(scope="module")
@@ -421,7 +384,7 @@ def test_a_job_that_breaks_reports_no_internal_repr(tmp_path):
 @contextlib.contextmanager
 def _sotseq_serve(model_dir: Path):
     """``sotseq serve`` in a subprocess on a free port; yields ``(url, process)``."""
-    port = _free_port()
+    port = free_port()
     env = {**os.environ, "SOTSEQ_API_KEY": API_KEY, "SOTSEQ_TRAINING_WORKERS": "1"}
     command = [str(Path(sys.executable).with_name("sotseq")), "serve", "--host", "127.0.0.1"]
     process = subprocess.Popen(
@@ -432,7 +395,7 @@ def _sotseq_serve(model_dir: Path):
     )
     url = f"http://127.0.0.1:{port}"
     try:
-        _wait_healthy(url, process=process)
+        wait_until_up(url, process=process)
         yield url, process
     finally:
         if process.poll() is None:
