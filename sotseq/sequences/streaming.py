@@ -40,7 +40,7 @@ from sotseq.identification import (
     stack_to_json,
 )
 from sotseq.identification.velocity import POLYORDER, _window_samples, estimate_noise
-from sotseq.motion import make_motion
+from sotseq.motion import DT_RANGE, make_motion
 from sotseq.robots.candidates import CandidateLibrary, load_candidates
 from sotseq.robots.model import RobotModel
 from sotseq.sequences.segmentation import SegmentationSettings, segment_features
@@ -106,8 +106,9 @@ class StreamSegmenter:
         delay: float = 0.2,
         max_segment: float = DEFAULT_MAX_SEGMENT,
     ) -> None:
-        if not (np.isfinite(dt) and 1e-4 <= dt <= 1.0):
-            raise MotionError(f"dt must be a period in [1e-4, 1] s, got {dt}")
+        low, high = DT_RANGE
+        if not (np.isfinite(dt) and low <= dt <= high):
+            raise MotionError(f"dt must be a sampling period in [{low:g}, {high:g}] s, got {dt}")
         self.robot, self.model, self.dt = robot, model, float(dt)
         self.settings = settings or SegmentationSettings()
         self.library = candidates if candidates is not None else load_candidates(robot)
