@@ -6,6 +6,7 @@ import contextlib
 import os
 import signal
 import socket
+import tempfile
 import threading
 import time
 from collections.abc import Iterator
@@ -82,6 +83,10 @@ def serving(extra_routes: Any = None, **overrides: Any) -> Iterator[str]:
     from service.app import create_app
     from service.settings import ServiceSettings
 
+    folder = None
+    if "model_dir" not in overrides:  # never the default ./models of the working directory
+        folder = tempfile.TemporaryDirectory(prefix="sotseq-models-")
+        overrides["model_dir"] = Path(folder.name)
     app = create_app(ServiceSettings(**overrides))
     if extra_routes is not None:
         extra_routes(app)
@@ -96,6 +101,8 @@ def serving(extra_routes: Any = None, **overrides: Any) -> Iterator[str]:
     finally:
         server.should_exit = True
         thread.join(timeout=10)
+        if folder is not None:
+            folder.cleanup()
 
 
 @pytest.fixture(scope="session")
