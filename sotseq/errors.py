@@ -25,11 +25,13 @@ class UnknownNameError(SotseqError):
     """A name (robot, frame, task, scenario…) that is not among the known ones."""
 
     what = "name"
+    listed = 12  # names the message shows before "… (n more)"
 
     def __init__(self, name: str, known: Iterable[str]) -> None:
         self.name = name
         self.known = sorted(known)
-        super().__init__(f"unknown {self.what} {name!r}; known: {_listing(self.known)}")
+        listing = _listing(self.known, self.listed)
+        super().__init__(f"unknown {self.what} {name!r}; known: {listing}")
 
 
 class UnknownRobotError(UnknownNameError):
@@ -54,6 +56,7 @@ class UnknownTaskKindError(UnknownNameError):
 
 class UnknownScenarioError(UnknownNameError):
     what = "scenario"
+    listed = 100  # a short list to choose from: show it whole
 
 
 class RobotDataError(SotseqError):
@@ -82,3 +85,18 @@ class ControllerError(SotseqError):
 
 class ScenarioError(SotseqError):
     """A scenario could not be generated with the requested settings."""
+
+
+class OptionalDependencyError(SotseqError):
+    """An optional package a feature needs (the pink peer controller, its QP solver) is missing.
+
+    Attributes:
+        package: the distribution to install (``pin-pink``, ``daqp``…).
+        feature: what needs it.
+    """
+
+    def __init__(self, package: str, feature: str, detail: str = "") -> None:
+        self.package = package
+        self.feature = feature
+        hint = f"pip install {package!r} (or the 'test' extras: pip install 'sotseq[test]')"
+        super().__init__(f"{feature} needs {package}{f' ({detail})' if detail else ''}: {hint}")

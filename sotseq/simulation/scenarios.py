@@ -31,6 +31,27 @@ each, whose truth records carry ``"model"`` and that model's parameters:
     The right-hand reach of ``reach-no-task`` on a minimum-jerk profile (t₀ ∈ [0.2, 0.5] s,
     D ∈ [1.0, 1.8] s, tracked with feed-forward), feet and CoM held.
 
+Motions from a controller this project did not write, pink's weighted-QP differential IK
+(:mod:`sotseq.simulation.pink_controller`; issue 13, needs the optional ``pin-pink`` and
+``daqp``), on Talos or G1 (``robot="g1"``, standing with bent knees), one QP every 5 ms, soles as
+pink's hard equality constraints, pink's default configuration and velocity limits, the
+``posture`` regulariser (``PostureTask``, cost 10^U(−1.5, −1), i.e. weight 1e-3…1e-2, gain
+1–2 1/s) toward the stance, from a start whose torso and arms are offset by up to ±0.3 rad; soft
+tasks with cost² (weight) uniform in [1, 10] and gain λ (pink's α = λ·dt) in [1.5, 3] 1/s for
+the hands, [1, 2] 1/s for the gaze and the CoM. Truth records carry ``"model": "weighted-qp"``
+and pink's costs, weights and gains:
+
+``pink-right-hand``, ``pink-both-hands``
+    Position-only ``FrameTask`` (orientation cost 0) reaches forward at the hands' height
+    (those of the ``qp-`` scenarios); the weighted QP leans the whole body over the ankles.
+``pink-hands-gaze-com``
+    Both hands reaching half as far, the gaze (a pink ``Task`` turning the head's axis towards
+    a point 2 m ahead, ±0.4 m sideways, 0–0.3 m lower) and the 3-D centre of mass
+    (``ComTask``: 2–4 cm forward, ±2 cm sideways, 0–3 cm down).
+``pink-sequence``
+    6–8 s of stacks in turn (1.5–2.5 s each, drawn from :data:`PINK_SEQUENCE_STACKS`, never the
+    same twice running), each with new targets; labels name the stack's tasks.
+
 Every draw is rejected and redrawn when a joint limit became active (the exponential model
 would not hold), so generated motions respect joint limits (the weighted IK's velocity limits
 too). Noise, when asked for, is Gaussian on the joint coordinates (not on the free-flyer root,
@@ -42,7 +63,8 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Callable
-from dataclasses import replace
+from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 
@@ -63,7 +85,8 @@ from sotseq.simulation.generators import (
     WeightedIKController,
     posture_regulariser,
 )
-from sotseq.tasks import KinematicState
+from sotseq.simulation.pink_controller import PinkController, PinkEntry
+from sotseq.tasks import KinematicState, PostureTask
 
 logger = logging.getLogger(__name__)
 
@@ -131,6 +154,14 @@ class _Bench:
         self.weighted = WeightedIKController(robot)
         self.minimum_jerk = MinimumJerkController(robot)
         self.state = KinematicState(robot)
+        self._pink: PinkController | None = None
+
+    @property
+    def pink(self) -> PinkController:
+        """The pink controller, made (and pink imported) on first use."""
+        if self._pink is None:
+            self._pink = PinkController(self.robot)
+        return self._pink
 
     def feature(self, name: str, q: np.ndarray) -> np.ndarray:
         return self.library[name].feature(self.state.update(q))
@@ -497,6 +528,213 @@ def minjerk_reach(
     raise ScenarioError(f"no minjerk-reach draw within joint limits after {MAX_ATTEMPTS} attempts")
 
 
+# --------------------------------------------------------------------------- pink (issue 13)
+# A peer controller the project did not write: pink's weighted-QP IK. Geometry per robot, so
+# that the same scenarios run on Talos and on G1.
+
+
+@dataclass(frozen=True)
+class _PinkGeometry:
+    """Where a robot's pink scenarios start and reach.
+
+    Attributes:
+        stance: joint values [rad] set over the reference posture: the start before its
+            perturbation, and the posture regulariser's reference.
+        right_reach, left_reach: [m] nominal hand offsets from the hands at the stance.
+        jitter: [m] uniform half-width around them.
+        perturbed: joints offset by up to ±_PERTURBATION at the start.
+    """
+
+    stance: dict[str, float]
+    right_reach: np.ndarray
+    left_reach: np.ndarray
+    jitter: float
+    perturbed: tuple[str, ...]
+
+
+_G1_ARMS = tuple(
+    f"{side}_{joint}_joint"
+    for side in ("left", "right")
+    for joint in ("shoulder_pitch", "shoulder_roll", "shoulder_yaw", "elbow")
+)
+_PINK_GEOMETRY = {
+    "talos": _PinkGeometry(
+        {}, _LEVEL_RIGHT_REACH, _LEVEL_LEFT_REACH, _REACH_JITTER, _PERTURBED_JOINTS
+    ),
+    # G1's neutral posture has straight knees, at their limit: stand with them bent
+    "g1": _PinkGeometry(
+        {
+            **{f"{side}_hip_pitch_joint": -0.25 for side in ("left", "right")},
+            **{f"{side}_knee_joint": 0.5 for side in ("left", "right")},
+            **{f"{side}_ankle_pitch_joint": -0.25 for side in ("left", "right")},
+        },
+        np.array([0.12, 0.0, 0.05]),
+        np.array([0.08, 0.03, 0.05]),
+        0.03,
+        ("waist_yaw_joint", *_G1_ARMS),
+    ),
+}
+PINK_ROBOTS = tuple(_PINK_GEOMETRY)
+# [m] the gaze target: distance along the head's axis at the start, offset centre, half-widths
+_PINK_GAZE = (2.0, np.array([0.0, 0.0, -0.15]), np.array([0.0, 0.4, 0.15]))
+# [1/s] uniform ranges of the soft tasks' λ: the head turns slower (Talos: 1 rad/s at most)
+_PINK_GAINS = {
+    "right_hand": (1.5, 3.0),
+    "left_hand": (1.5, 3.0),
+    "com": (1.0, 2.0),
+    "gaze": (1.0, 2.0),
+}
+PINK_SEQUENCE_STACKS = (
+    ("right_hand",),
+    ("left_hand",),
+    ("right_hand", "left_hand"),
+    ("right_hand", "gaze"),
+    ("left_hand", "gaze", "com"),
+    ("right_hand", "left_hand", "gaze", "com"),
+)
+
+
+def _pink_stance(bench: _Bench) -> np.ndarray:
+    q = bench.robot.reference_posture.copy()
+    model = bench.robot.model
+    for name, value in _PINK_GEOMETRY[bench.robot.name].stance.items():
+        q[model.joints[model.getJointId(name)].idx_q] = value
+    return q
+
+
+def _pink_start(bench: _Bench, rng: np.random.Generator) -> np.ndarray:
+    """The stance with the geometry's perturbed joints offset by up to ±_PERTURBATION [rad]."""
+    q = _pink_stance(bench)
+    model = bench.robot.model
+    for name in _PINK_GEOMETRY[bench.robot.name].perturbed:
+        i = model.joints[model.getJointId(name)].idx_q
+        low = model.lowerPositionLimit[i] + _PERTURBATION_MARGIN
+        high = model.upperPositionLimit[i] - _PERTURBATION_MARGIN
+        q[i] = np.clip(q[i] + rng.uniform(-_PERTURBATION, _PERTURBATION), low, high)
+    return q
+
+
+def _pink_target(
+    bench: _Bench, name: str, q0: np.ndarray, rng: np.random.Generator, balanced: bool
+) -> np.ndarray:
+    """A target of candidate ``name`` [m] for a pink scenario starting at ``q0``.
+
+    Without a CoM task the weighted QP reaches by leaning the whole body over the ankles (the
+    CoM goes ~25 cm forward on Talos); with one (``balanced``) the torso pitches back instead,
+    so the hands reach half as far and the CoM goes 2–4 cm forward, 0–3 cm down.
+    """
+    geometry = _PINK_GEOMETRY[bench.robot.name]
+    stance = _pink_stance(bench)
+    if name in ("right_hand", "left_hand"):
+        offset = geometry.right_reach if name == "right_hand" else geometry.left_reach
+        jitter = rng.uniform(-geometry.jitter, geometry.jitter, 3)
+        return bench.feature(name, stance) + (0.5 if balanced else 1.0) * offset + jitter
+    if name == "gaze":
+        # a point 2 m along the head's axis at the start, shifted: the start's torso yaw and
+        # the target's offset add up to what the head has to turn
+        placement = bench.state.update(q0).data.oMf[bench.robot.frame_id("gaze")]
+        distance, centre, half = _PINK_GAZE
+        return (
+            placement.translation
+            + distance * placement.rotation[:, 0]
+            + centre
+            + half * rng.uniform(-1, 1, 3)
+        )
+    if name == "com":
+        shift = [rng.uniform(0.02, 0.04), rng.uniform(-0.02, 0.02), rng.uniform(-0.03, 0.0)]
+        return bench.feature("com", q0) + np.array(shift)
+    raise ScenarioError(f"no pink target draw for {name!r}")
+
+
+def _pink_tasks(
+    bench: _Bench, names: tuple[str, ...], q0: np.ndarray, rng: np.random.Generator
+) -> tuple[PinkEntry, ...]:
+    """Soft tasks: gain λ uniform in _PINK_GAINS, weight cost² uniform in [1, 10]."""
+    return tuple(
+        PinkEntry(
+            bench.library[name],
+            gain=float(rng.uniform(*_PINK_GAINS[name])),
+            cost=float(np.sqrt(rng.uniform(1.0, 10.0))),
+            target=_pink_target(bench, name, q0, rng, balanced="com" in names),
+        )
+        for name in names
+    )
+
+
+def _pink_fixed(bench: _Bench, rng: np.random.Generator) -> tuple[PinkEntry, ...]:
+    """The soles (hard constraints, held) and the posture regulariser toward the stance."""
+    soles = tuple(PinkEntry(bench.library[n], CONTACT_GAIN, held=True) for n in _PINK_CONTACTS)
+    posture = bench.library["posture"]
+    if not isinstance(posture, PostureTask):
+        raise ScenarioError(f"the candidate 'posture' of {bench.robot.name} is not a posture task")
+    regulariser = PinkEntry(
+        posture,
+        gain=float(rng.uniform(1.0, 2.0)),
+        cost=float(10 ** rng.uniform(-1.5, -1.0)),
+        target=_pink_stance(bench)[posture.idx_q],
+    )
+    return (*soles, regulariser)
+
+
+_PINK_CONTACTS = ("left_foot", "right_foot")
+
+
+def _pink_run(
+    bench: _Bench, phases: list[Phase], duration: float, q0: np.ndarray
+) -> GeneratedSimulation | None:
+    return _accepted(bench.pink.simulate(phases, duration, DT, q0=q0, contacts=_PINK_CONTACTS))
+
+
+def _pink(
+    names: tuple[str, ...], label: str
+) -> Callable[[_Bench, np.random.Generator, float | None], GeneratedSimulation]:
+    """A pink scenario: soles as hard constraints, ``names`` soft, the posture regulariser."""
+
+    def scenario(
+        bench: _Bench, rng: np.random.Generator, duration: float | None
+    ) -> GeneratedSimulation:
+        for _ in range(MAX_ATTEMPTS):
+            q0 = _pink_start(bench, rng)
+            tasks = _pink_tasks(bench, names, q0, rng)
+            soles_and_posture = _pink_fixed(bench, rng)
+            entries: tuple[Any, ...] = (*soles_and_posture[:-1], *tasks, soles_and_posture[-1])
+            simulation = _pink_run(bench, [Phase(0.0, entries, label)], duration or 3.0, q0)
+            if simulation is not None:
+                return simulation
+        raise ScenarioError(f"no {label} draw within joint limits after {MAX_ATTEMPTS} attempts")
+
+    scenario.__doc__ = f"{label}: pink's weighted QP of {', '.join(names)} and the posture."
+    return scenario
+
+
+def pink_sequence(
+    bench: _Bench, rng: np.random.Generator, duration: float | None
+) -> GeneratedSimulation:
+    """Stacks of :data:`PINK_SEQUENCE_STACKS` in turn under pink, 1.5–2.5 s each, 6–8 s in all."""
+    duration = round((duration or float(rng.uniform(6.0, 8.0))) / DT) * DT
+    # the stacks and their timing are drawn once; a draw hitting a limit redraws the targets
+    stacks: list[tuple[str, ...]] = []
+    starts: list[float] = []
+    t, previous = 0.0, -1
+    while t < duration - 0.5:
+        choice = int(rng.choice([i for i in range(len(PINK_SEQUENCE_STACKS)) if i != previous]))
+        stacks.append(PINK_SEQUENCE_STACKS[choice])
+        starts.append(round(t / DT) * DT)
+        t += float(rng.uniform(1.5, 2.5))
+        previous = choice
+    for _ in range(MAX_ATTEMPTS):
+        q0 = _pink_start(bench, rng)
+        fixed = _pink_fixed(bench, rng)
+        phases = []
+        for names, start in zip(stacks, starts, strict=True):
+            entries: tuple[Any, ...] = (*fixed[:-1], *_pink_tasks(bench, names, q0, rng), fixed[-1])
+            phases.append(Phase(start, entries, "+".join(names)))
+        simulation = _pink_run(bench, phases, duration, q0)
+        if simulation is not None:
+            return simulation
+    raise ScenarioError(f"no pink-sequence draw within joint limits after {MAX_ATTEMPTS} attempts")
+
+
 AnySimulation = Simulation | GeneratedSimulation
 Generator = Callable[[_Bench, np.random.Generator, "float | None"], AnySimulation]
 
@@ -512,7 +750,13 @@ SCENARIOS: dict[str, Generator] = {
         ("right_hand", "left_hand", "gaze", "com_xy"), "qp-hands-gaze-com"
     ),
     "minjerk-reach": minjerk_reach,
+    "pink-right-hand": _pink(("right_hand",), "pink-right-hand"),
+    "pink-both-hands": _pink(("right_hand", "left_hand"), "pink-both-hands"),
+    "pink-hands-gaze-com": _pink(("right_hand", "left_hand", "gaze", "com"), "pink-hands-gaze-com"),
+    "pink-sequence": pink_sequence,
 }
+# scenarios that run on other robots than Talos
+SCENARIO_ROBOTS = {name: PINK_ROBOTS for name in SCENARIOS if name.startswith("pink-")}
 
 
 def generate(
@@ -525,11 +769,17 @@ def generate(
     """One seeded instance of ``scenario``, with Gaussian joint noise σ = ``noise`` [rad].
 
     ``duration`` [s] overrides the scenario's (reach: fixed 3 s; boxing: uniform 6–10 s).
+    ``robot`` is ``talos``, or for the pink scenarios also ``g1`` (:data:`SCENARIO_ROBOTS`).
+
+    Raises:
+        OptionalDependencyError: a pink scenario without pin-pink or its QP solver installed.
     """
     if scenario not in SCENARIOS:
         raise UnknownScenarioError(scenario, SCENARIOS)
-    if robot != "talos":
-        raise ScenarioError(f"scenarios are defined for talos only, got {robot!r}")
+    robots = SCENARIO_ROBOTS.get(scenario, ("talos",))
+    if robot not in robots:
+        where = "talos only" if robots == ("talos",) else " and ".join(robots)
+        raise ScenarioError(f"scenario {scenario!r} is defined for {where}, got {robot!r}")
     if duration is not None and not duration > 0:
         raise ScenarioError(f"duration must be > 0 s, got {duration}")
     rng = np.random.default_rng(seed)
