@@ -210,102 +210,109 @@ def frame_of(message: dict[str, Any]) -> tuple[float, list[float]]:
     return float(t), q
 
 
+class _Reader:
+    """Takes messages off the socket as they come (so pings keep being answered) into a
+    backlog the segmenter works through; resolves :attr:`closing` with why reading ended
+    (``None``: the client disconnected)."""
+
+    def __init__(self, websocket: WebSocket, settings: ServiceSettings, dt: float) -> None:
+        self.websocket, self.settings, self.dt = websocket, settings, dt
+        self.backlog: asyncio.Queue[Any] = asyncio.Queue()
+        self.closing: asyncio.Future[StreamEnd | None] = asyncio.get_running_loop().create_future()
+        self.started = time.monotonic()
+        self.received = 0
+
+    def stop(self, reason: StreamEnd | None) -> None:
+        if not self.closing.done():
+            self.closing.set_result(reason)
+
+    def overrun(self) -> StreamEnd:
+        """Why the backlog is full: the client sends faster than the stream's rate, or not."""
+        waiting, elapsed = self.backlog.qsize(), time.monotonic() - self.started
+        rate = self.received / max(elapsed, 1e-3)  # messages per second
+        if rate > 1.5 / self.dt:
+            detail = (
+                f"too fast: {self.received} messages in {elapsed:.1f} s ({rate:.0f}/s), "
+                f"{waiting} wait to be processed (stream_max_backlog); send frames at the "
+                f"stream's rate (one per {self.dt:g} s)"
+            )
+        else:
+            detail = (
+                f"the server falls behind the stream: {waiting} messages wait to be processed "
+                "(stream_max_backlog); the stream is closed, retry later"
+            )
+        return StreamEnd(detail, TRY_AGAIN_LATER)
+
+    async def run(self) -> None:
+        idle = self.settings.stream_idle_timeout
+        while True:
+            try:
+                received = await asyncio.wait_for(self.websocket.receive(), timeout=idle)
+            except TimeoutError:
+                detail = f"no message for {idle:g} s (stream_idle_timeout); the stream is closed"
+                self.stop(StreamEnd(detail, POLICY_VIOLATION))
+                return
+            if received["type"] == "websocket.disconnect":
+                self.stop(None)
+                return
+            if self.backlog.qsize() >= self.settings.stream_max_backlog:
+                self.stop(self.overrun())
+                return
+            self.received += 1
+            self.backlog.put_nowait(received)
+
+    async def next(self) -> Any:
+        """The next message, or None once reading ended (see :attr:`closing`)."""
+        message: asyncio.Future[Any] = asyncio.ensure_future(self.backlog.get())
+        await asyncio.wait({message, self.closing}, return_when=asyncio.FIRST_COMPLETED)
+        if self.closing.done():  # stop at once: a backlog is not worked through
+            message.cancel()
+            return None
+        return message.result()
+
+
+async def _send_events(websocket: WebSocket, events: list[Any]) -> None:
+    for event in events:
+        await _send(websocket, event.to_json())
+
+
 async def _serve_stream(
     websocket: WebSocket, segmenter: StreamSegmenter, settings: ServiceSettings
 ) -> None:
     """Receive frames until ``end`` or disconnect; answer each with the events it decides.
 
-    A reader task takes messages off the socket as they come (so pings keep being answered)
-    into a backlog the segmenter works through; see the module doc for what ends a stream.
+    A malformed message is an ``error`` event and the stream goes on; a defect of ours closes
+    it with a stream id in the log. See the module doc for what else ends a stream.
     """
-    backlog: asyncio.Queue[Any] = asyncio.Queue()
-    closing: asyncio.Future[StreamEnd | None] = asyncio.get_running_loop().create_future()
-
-    def stop(reason: StreamEnd | None) -> None:
-        if not closing.done():
-            closing.set_result(reason)
-
-    started = time.monotonic()
-    received_count = 0
-
-    def overrun(waiting: int, count: int, since: float) -> str:
-        rate = count / max(time.monotonic() - since, 1e-3)  # messages per second
-        if rate > 1.5 / segmenter.dt:
-            return (
-                f"too fast: {count} messages in {time.monotonic() - since:.1f} s "
-                f"({rate:.0f}/s), {waiting} wait to be processed (stream_max_backlog); send "
-                f"frames at the stream's rate (one per {segmenter.dt:g} s)"
-            )
-        return (
-            f"the server falls behind the stream: {waiting} messages wait to be processed "
-            "(stream_max_backlog); the stream is closed, retry later"
-        )
-
-    async def read() -> None:
-        nonlocal received_count
-        while True:
-            try:
-                received = await asyncio.wait_for(
-                    websocket.receive(), timeout=settings.stream_idle_timeout
-                )
-            except TimeoutError:
-                stop(
-                    StreamEnd(
-                        f"no message for {settings.stream_idle_timeout:g} s "
-                        "(stream_idle_timeout); the stream is closed",
-                        POLICY_VIOLATION,
-                    )
-                )
-                return
-            if received["type"] == "websocket.disconnect":
-                stop(None)
-                return
-            if backlog.qsize() >= settings.stream_max_backlog:
-                stop(StreamEnd(overrun(backlog.qsize(), received_count, started), TRY_AGAIN_LATER))
-                return
-            received_count += 1
-            backlog.put_nowait(received)
-
-    async def send(events: list[Any]) -> None:
-        for event in events:
-            await _send(websocket, event.to_json())
-
+    reader = _Reader(websocket, settings, segmenter.dt)
     timing = FrameTiming()
-    reader = asyncio.create_task(read())
+    task = asyncio.create_task(reader.run())
     try:
-        while True:
-            next_message: asyncio.Future[Any] = asyncio.ensure_future(backlog.get())
-            waiting: set[asyncio.Future[Any]] = {next_message, closing}
-            await asyncio.wait(waiting, return_when=asyncio.FIRST_COMPLETED)
-            if closing.done():  # stop at once: a backlog is not worked through
-                next_message.cancel()
-                reason = closing.result()
-                if reason is not None:
-                    await _close_with_error(websocket, reason.detail, reason.code)
-                return
-            received = next_message.result()
+        while (received := await reader.next()) is not None:
             try:
                 message = read_message(received, settings.stream_max_message_bytes)
                 if message.get("type") == "end":
-                    await send(await asyncio.to_thread(segmenter.close))
-                    break
+                    await _send_events(websocket, await asyncio.to_thread(segmenter.close))
+                    await _send(
+                        websocket, {"type": "closed", "frames": segmenter.n, **timing.summary()}
+                    )
+                    await websocket.close()
+                    return
                 t, q = frame_of(message)
-                started = time.perf_counter()
+                began = time.perf_counter()
                 events = await asyncio.to_thread(segmenter.push, t, q)
-                timing.add(time.perf_counter() - started)
-                await send(events)
+                timing.add(time.perf_counter() - began)
+                await _send_events(websocket, events)
             except SotseqError as exc:
                 await _send(websocket, {"type": "error", "detail": one_line(str(exc))})
             except Exception:  # a defect, not the client's: say so, log it, end the stream
                 stream_id = uuid.uuid4().hex
                 logger.exception("stream %s failed", stream_id)
-                await _close_with_error(
-                    websocket,
-                    f"internal error; the stream is closed (quote stream id {stream_id})",
-                    INTERNAL_ERROR,
-                )
+                detail = f"internal error; the stream is closed (quote stream id {stream_id})"
+                await _close_with_error(websocket, detail, INTERNAL_ERROR)
                 return
-        await _send(websocket, {"type": "closed", "frames": segmenter.n, **timing.summary()})
-        await websocket.close()
+        reason = reader.closing.result()
+        if reason is not None:
+            await _close_with_error(websocket, reason.detail, reason.code)
     finally:
-        reader.cancel()
+        task.cancel()
