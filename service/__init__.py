@@ -7,7 +7,6 @@ compute slots, the API key check, robot and model lookups); ``inputs`` reads req
 documents into library objects and estimates their memory; ``compute`` runs heavy work in the
 compute slots under a deadline; ``errors``, ``responses`` and ``middleware`` hold the error
 contract, strict-JSON answers, request ids, strict bodies and the body-size limit;
-``schemas`` the request and response
-bodies; ``settings`` the deployment's settings; ``jobs`` the training-job store; ``client`` a
-reference client of the stream.
+``schemas`` the request and response bodies; ``settings`` the deployment's settings; ``jobs``
+the training-job store; ``client`` a reference client of the stream.
 """
