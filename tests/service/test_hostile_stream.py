@@ -185,19 +185,8 @@ def test_streams_beyond_the_limit_are_refused(limited):
     assert code == 1013
 
 
-async def _idle(url: str) -> tuple[list[dict[str, Any]], int | None]:
-    async with websockets.connect(f"{url}/v1/stream") as ws:
-        answers = []
-        try:
-            async for text in ws:
-                answers.append(json.loads(text))
-        except websockets.ConnectionClosedError:
-            pass
-        return answers, ws.close_code
-
-
 def test_an_idle_stream_is_closed_with_a_reason(limited):
-    answers, code = asyncio.run(asyncio.wait_for(_idle(limited), TIMEOUT))
+    answers, code = asyncio.run(asyncio.wait_for(_opening(limited, ""), TIMEOUT))
     assert [a["type"] for a in answers] == ["ready", "error"]
     assert "stream_idle_timeout" in answers[1]["detail"] and code == 1008
 
