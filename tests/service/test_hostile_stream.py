@@ -179,10 +179,21 @@ async def _too_many(url: str) -> tuple[dict[str, Any], int | None]:
             return answer, third.close_code
 
 
+async def _released(url: str) -> None:
+    """Open streams until one is accepted: closed streams give their slots back."""
+    while True:
+        async with websockets.connect(f"{url}/v1/stream") as ws:
+            if json.loads(await ws.recv())["type"] == "ready":
+                return
+        await asyncio.sleep(0.05)
+
+
 def test_streams_beyond_the_limit_are_refused(limited):
     answer, code = asyncio.run(_too_many(limited))
     assert answer["type"] == "error" and "too many streams" in answer["detail"]
     assert code == 1013
+    # the server frees a slot after the close handshake the client waited for
+    asyncio.run(asyncio.wait_for(_released(limited), TIMEOUT))
 
 
 def test_an_idle_stream_is_closed_with_a_reason(limited):
