@@ -2,11 +2,13 @@
 
 :class:`RequestIds` (outermost) gives every HTTP request an id, sent back in the
 ``X-Request-ID`` header; an exception no handler turned into an answer is logged with that id
-and answered as a JSON 500 carrying it. :class:`StrictBody` reads each request body before
-the routes see it, within the size limit, and refuses what no route could read: a body that is
-not JSON, not UTF-8, has ``NaN``/``Infinity`` or numbers beyond a double, integers of more
-than 18 digits, or nests deeper than :data:`MAX_JSON_DEPTH` — so validation errors never
-carry an unrenderable value, and nothing recursive meets a deep document.
+and answered as a JSON 500 carrying it. :class:`StrictBody` reads each request body as it
+arrives, within the size limit, into its document (:mod:`sotseq.io.json_stream`), and refuses
+what no route could read: a body that is not JSON, not UTF-8, has ``NaN``/``Infinity`` or
+numbers beyond a double, integers of more than 18 digits, nests too deeply or holds too many
+values — so validation errors never carry an unrenderable value, nothing recursive meets a
+deep document, and a body costs about its numbers' float64 arrays, not Python objects.
+:class:`ParsedBodyRoute` hands that document to FastAPI.
 """
 
 from __future__ import annotations
@@ -14,18 +16,23 @@ from __future__ import annotations
 import email.message
 import logging
 import uuid
+from collections.abc import Callable, Coroutine
 from typing import Any
 
+from fastapi.routing import APIRoute
+from starlette.requests import Request
+from starlette.responses import Response
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from service.responses import FiniteJSONResponse
 from sotseq.errors import SotseqError
-from sotseq.io.files import parse_json
+from sotseq.io.json_stream import JsonStreamReader
 
 logger = logging.getLogger(__name__)
 
-MAX_JSON_DEPTH = 32  # nesting of request documents (motions with truth nest 5 deep)
 REQUEST_ID_HEADER = "X-Request-ID"
+DOCUMENT_KEY = "json_document"  # where StrictBody leaves the body's document in the state
+PARSED_BODY = b"{}"  # what ParsedBodyRequest.body() answers once the document is read
 
 
 class BodyError(SotseqError):
@@ -44,25 +51,6 @@ def request_id_of(scope: Scope) -> str | None:
     return state.get("request_id") if isinstance(state, dict) else None
 
 
-def json_depth(document: Any) -> int:
-    """How deeply ``document`` nests lists and objects (a scalar is 0); iterative."""
-    deepest = 0
-    pending: list[tuple[Any, int]] = [(document, 0)]
-    while pending:
-        value, depth = pending.pop()
-        if isinstance(value, dict):
-            children: Any = value.values()
-        elif isinstance(value, list):
-            children = value
-        else:
-            continue
-        deepest = max(deepest, depth + 1)
-        if deepest > MAX_JSON_DEPTH:
-            return deepest
-        pending.extend((child, depth + 1) for child in children)
-    return deepest
-
-
 def is_json(content_type: str | None) -> bool:
     """Whether a request's Content-Type is JSON (none counts as JSON, as FastAPI reads it)."""
     if not content_type:
@@ -73,17 +61,6 @@ def is_json(content_type: str | None) -> bool:
     return message.get_content_maintype() == "application" and (
         subtype == "json" or subtype.endswith("+json")
     )
-
-
-def check_json_body(body: bytes) -> None:
-    """Refuse a body :func:`~sotseq.io.files.parse_json` refuses, or one nesting too deep.
-
-    Raises:
-        BodyError: the reason, on one line.
-    """
-    document = parse_json(body, "the request body", BodyError)
-    if json_depth(document) > MAX_JSON_DEPTH:
-        raise BodyError(f"the request body nests deeper than {MAX_JSON_DEPTH} levels")
 
 
 async def _answer(scope: Scope, send: Send, status: int, detail: str, **extra: str) -> None:
@@ -97,12 +74,14 @@ async def _no_receive() -> Message:  # pragma: no cover - a Response does not re
 
 
 class StrictBody:
-    """Read the whole body (at most ``limit`` bytes: 413 beyond), check it, then pass it on.
+    """Read each body as it arrives (at most ``limit`` bytes: 413 beyond) into its document.
 
     A body over the limit is refused as soon as it is, whether or not a Content-Length
     announced it (FastAPI's own limit answers in plain text, outside the API's contract). A
-    non-empty body must be JSON (415 for another content type) that :func:`check_json_body`
-    accepts (400 with the reason). The routes then read the same bytes.
+    non-empty body must be JSON (415 for another content type) that a
+    :class:`~sotseq.io.json_stream.JsonStreamReader` reads, chunk by chunk (400 with the
+    reason): the bytes are not kept, the document — its ``q`` and ``timestamps`` as numpy
+    arrays — goes to the routes in the request's state (:class:`ParsedBodyRequest`).
     """
 
     def __init__(self, app: ASGIApp, limit: int) -> None:
@@ -124,51 +103,79 @@ class StrictBody:
                     scope, send, 413, f"body of {int(text)} bytes; the limit is {self.limit} bytes"
                 )
                 return
-        chunks: list[bytes] = []
+        raw_type = headers.get(b"content-type")
+        content_type = raw_type.decode("latin-1") if raw_type is not None else None
+        reader = JsonStreamReader("the request body", BodyError)
         received = 0
-        while True:
-            message = await receive()
-            if message["type"] == "http.disconnect":
-                return
-            chunk = message.get("body", b"")
-            received += len(chunk)
-            if received > self.limit:
-                await _answer(scope, send, 413, f"body over the limit of {self.limit} bytes")
-                return
-            chunks.append(chunk)
-            if not message.get("more_body", False):
-                break
-        body = b"".join(chunks)
-        del chunks
-        if body:
-            raw_type = headers.get(b"content-type")
-            content_type = raw_type.decode("latin-1") if raw_type is not None else None
-            if not is_json(content_type):
-                await _answer(
-                    scope,
-                    send,
-                    415,
-                    one_line(
-                        f"request bodies are JSON (Content-Type: application/json), "
-                        f"not {content_type!r}"
-                    ),
-                )
-                return
-            try:
-                check_json_body(body)
-            except BodyError as exc:
-                await _answer(scope, send, 400, one_line(str(exc)))
-                return
+        try:
+            while True:
+                message = await receive()
+                if message["type"] == "http.disconnect":
+                    return
+                chunk = message.get("body", b"")
+                if chunk and not received and not is_json(content_type):
+                    await _answer(
+                        scope,
+                        send,
+                        415,
+                        one_line(
+                            f"request bodies are JSON (Content-Type: application/json), "
+                            f"not {content_type!r}"
+                        ),
+                    )
+                    return
+                received += len(chunk)
+                if received > self.limit:
+                    await _answer(scope, send, 413, f"body over the limit of {self.limit} bytes")
+                    return
+                if chunk:
+                    reader.feed(chunk)
+                if not message.get("more_body", False):
+                    break
+            if received:
+                scope.setdefault("state", {})[DOCUMENT_KEY] = reader.close()
+        except BodyError as exc:
+            await _answer(scope, send, 400, one_line(str(exc)))
+            return
+        del reader
         replayed = False
 
         async def replay() -> Message:
             nonlocal replayed
             if not replayed:
                 replayed = True
-                return {"type": "http.request", "body": body, "more_body": False}
+                return {"type": "http.request", "body": b"", "more_body": False}
             return await receive()  # later calls wait for the disconnect, as before
 
         await self.app(scope, replay, send)
+
+
+class ParsedBodyRequest(Request):
+    """The request the API's routes get: its body is the document :class:`StrictBody` read.
+
+    FastAPI asks a request for its ``body()`` (is there one?), then for its ``json()``. The
+    bytes were read once, into the document, and not kept: ``body()`` says there was one,
+    ``json()`` gives the document.
+    """
+
+    async def body(self) -> bytes:
+        return PARSED_BODY if DOCUMENT_KEY in self.scope.get("state", {}) else await super().body()
+
+    async def json(self) -> Any:
+        state = self.scope.get("state", {})
+        return state[DOCUMENT_KEY] if DOCUMENT_KEY in state else await super().json()
+
+
+class ParsedBodyRoute(APIRoute):
+    """An API route whose handler gets a :class:`ParsedBodyRequest` (every router's class)."""
+
+    def get_route_handler(self) -> Callable[[Request], Coroutine[Any, Any, Response]]:
+        handler = super().get_route_handler()
+
+        async def parsed_body_handler(request: Request) -> Response:
+            return await handler(ParsedBodyRequest(request.scope, request.receive))
+
+        return parsed_body_handler
 
 
 class RequestIds:

@@ -8,7 +8,9 @@ from __future__ import annotations
 
 from typing import Annotated, Any, Literal
 
-from pydantic import AfterValidator, BaseModel, ConfigDict, Field
+import numpy as np
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, PlainValidator, TypeAdapter
+from pydantic.json_schema import WithJsonSchema
 
 from sotseq.sequences.segmentation import DEFAULT_EFFECTORS
 from sotseq.sequences.sequence_model import (
@@ -23,6 +25,36 @@ from sotseq.sequences.sequence_model import (
 NAME_PATTERN = r"^[A-Za-z0-9_][A-Za-z0-9_.-]{0,63}$"
 
 
+_LISTS: dict[int, TypeAdapter[Any]] = {
+    1: TypeAdapter(list[float]),
+    2: TypeAdapter(list[list[float]]),
+}
+
+
+def _numbers(ndim: int) -> PlainValidator:
+    """Validate a field of numbers, ``ndim`` levels of lists in JSON, into a float64 array.
+
+    Request bodies come with theirs already arrays (:mod:`sotseq.io.json_stream`: a list of
+    floats costs 4× the array); lists (a model built in Python) are validated as such.
+    """
+    what = "a list of numbers" if ndim == 1 else "a list of rows of numbers"
+
+    def validate(value: Any) -> np.ndarray:
+        if isinstance(value, np.ndarray):
+            if value.ndim != ndim and value.size:
+                raise ValueError(f"must be {what}")
+            return value.reshape((0,) * ndim) if not value.size else value
+        if isinstance(value, list):
+            return np.asarray(_LISTS[ndim].validate_python(value), dtype=float)
+        raise ValueError(f"must be {what}")
+
+    return PlainValidator(validate)
+
+
+Vector = Annotated[Any, _numbers(1), WithJsonSchema(_LISTS[1].json_schema())]
+Matrix = Annotated[Any, _numbers(2), WithJsonSchema(_LISTS[2].json_schema())]
+
+
 class MotionIn(BaseModel):
     """A joint trajectory: ``q`` (T × width) with ``dt`` or ``timestamps``."""
 
@@ -33,8 +65,8 @@ class MotionIn(BaseModel):
     )
     robot: str = Field(default="talos", description="registry name (GET /v1/robots)")
     dt: float | None = Field(default=None, description="sampling period [s]")
-    timestamps: list[float] | None = Field(default=None, description="frame times [s]")
-    q: list[list[float]] = Field(description="joint values, one row per frame [rad, m]")
+    timestamps: Vector | None = Field(default=None, description="frame times [s]")
+    q: Matrix = Field(description="joint values, one row per frame [rad, m]")
     joint_names: list[str] | None = Field(
         default=None, description="order of the non-root columns (default: the robot's)"
     )

@@ -10,13 +10,14 @@ from service.compute import check_memory, off_loop
 from service.dependencies import AppSettings, ComputeSlots, RequestDeadline
 from service.errors import COMPUTE_ERRORS
 from service.inputs import identification_estimate, motion_of
+from service.middleware import ParsedBodyRoute
 from service.schemas import IdentifyRequest
 from sotseq.identification import IdentificationSettings, identify_stack, stack_to_json
 from sotseq.motion import Motion
 from sotseq.robots.candidates import CandidateLibrary, load_candidates
 from sotseq.robots.model import load_robot
 
-router = APIRouter(tags=["recognition"])
+router = APIRouter(tags=["recognition"], route_class=ParsedBodyRoute)
 
 
 @router.post("/identify", responses=COMPUTE_ERRORS)

@@ -10,6 +10,7 @@ from service.compute import check_memory, off_loop
 from service.dependencies import AppSettings, ComputeSlots, RequestDeadline
 from service.errors import COMPUTE_ERRORS
 from service.inputs import identification_estimate, motion_of, recording_estimate, recording_of
+from service.middleware import ParsedBodyRoute
 from service.schemas import ActionsRequest, BvhIn
 from sotseq.human.actions import (
     actions_to_json,
@@ -22,7 +23,7 @@ from sotseq.identification import prepare_identification
 from sotseq.io.motion_files import motion_to_json
 from sotseq.robots.model import load_robot
 
-router = APIRouter(tags=["motion capture"])
+router = APIRouter(tags=["motion capture"], route_class=ParsedBodyRoute)
 
 
 @router.post("/bvh", responses=COMPUTE_ERRORS)

@@ -23,6 +23,7 @@ from service.dependencies import (
 from service.errors import ERRORS
 from service.inputs import motion_of
 from service.jobs import NameTakenError, QueueFullError
+from service.middleware import ParsedBodyRoute
 from service.schemas import Job, ModelInfo, Problem, TrainRequest
 from sotseq.sequences.sequence_model import (
     MODELS_DIR,
@@ -40,7 +41,7 @@ from sotseq.sequences.sequence_model import (
 
 logger = logging.getLogger(__name__)
 
-router = APIRouter(tags=["models"])
+router = APIRouter(tags=["models"], route_class=ParsedBodyRoute)
 
 
 def shipped(path: Path) -> bool:

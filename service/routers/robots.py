@@ -7,11 +7,12 @@ from typing import Any
 from fastapi import APIRouter
 
 from service.dependencies import RobotInPath
+from service.middleware import ParsedBodyRoute
 from service.schemas import Problem, RobotInfo
 from sotseq.robots.candidates import load_candidates
 from sotseq.robots.model import known_robots, load_robot
 
-router = APIRouter(tags=["robots"])
+router = APIRouter(tags=["robots"], route_class=ParsedBodyRoute)
 
 
 @router.get("/robots", response_model=list[RobotInfo])

@@ -17,11 +17,12 @@ from service.dependencies import (
 )
 from service.errors import COMPUTE_ERRORS
 from service.inputs import identification_estimate, motion_of
+from service.middleware import ParsedBodyRoute
 from service.schemas import SegmentRequest
 from sotseq.motion import Motion
 from sotseq.sequences.segmentation import segmentation_to_json
 
-router = APIRouter(tags=["recognition"])
+router = APIRouter(tags=["recognition"], route_class=ParsedBodyRoute)
 
 
 @router.post("/segment", responses=COMPUTE_ERRORS)

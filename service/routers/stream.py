@@ -36,7 +36,7 @@ from fastapi import APIRouter, HTTPException, Query, WebSocket
 from starlette.websockets import WebSocketDisconnect
 
 from service.dependencies import AppSettings, ModelFolders, model_named, robot_named
-from service.middleware import MAX_JSON_DEPTH, json_depth, one_line
+from service.middleware import ParsedBodyRoute, one_line
 from service.responses import render_json
 from service.schemas import NAME_PATTERN
 from service.settings import ServiceSettings
@@ -48,7 +48,7 @@ from sotseq.sequences.streaming import StreamSegmenter
 
 logger = logging.getLogger(__name__)
 
-router = APIRouter()
+router = APIRouter(route_class=ParsedBodyRoute)
 
 TIMED_FRAMES = 10_000  # processing-time percentiles are over this many most recent frames
 POLICY_VIOLATION, INTERNAL_ERROR, TRY_AGAIN_LATER = 1008, 1011, 1013
@@ -179,8 +179,6 @@ def read_message(received: dict[str, Any], max_bytes: int) -> dict[str, Any]:
             f"message of {len(text)} characters; the limit is {max_bytes} bytes"
         )
     message = parse_json(text, "the message", StreamMessageError)
-    if json_depth(message) > MAX_JSON_DEPTH:
-        raise StreamMessageError(f"the message nests deeper than {MAX_JSON_DEPTH} levels")
     if not isinstance(message, dict):
         raise StreamMessageError('a message must be a JSON object: {"t": seconds, "q": [...]}')
     return message

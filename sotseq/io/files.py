@@ -5,23 +5,22 @@ regular file (a device, a FIFO, a directory: reading one has no end) and reads a
 ``limit`` bytes, however large the file claims to be or grows while it is read;
 :func:`decode_text` decodes UTF-8 strictly; :func:`parse_json` reads JSON without its
 extensions (``NaN``, ``Infinity``), with numbers that stay finite and integers of bounded
-length, so a document either is plain JSON with finite numbers or is refused with a reason.
+length, so a document either is plain JSON with finite numbers or is refused with a reason
+(large documents: :mod:`sotseq.io.json_stream`).
 """
 
 from __future__ import annotations
 
-import json
-import math
 import os
 import stat
 from pathlib import Path
 from typing import Any
 
 from sotseq.errors import SotseqError
+from sotseq.io.json_stream import load_json_stream
 
 MAX_DOCUMENT_BYTES = 64 * 2**20  # candidate libraries, sequence models, skeleton maps
 MAX_MOTION_FILE_BYTES = 1024 * 2**20  # a 200 Hz Talos motion of ~30 min as JSON
-MAX_INTEGER_DIGITS = 18  # integers beyond ±1e18 are no count, index or size of ours
 
 
 def read_bounded(
@@ -63,43 +62,17 @@ def decode_text(data: bytes, source: str, error: type[SotseqError]) -> str:
         ) from None
 
 
-def _finite_float(text: str) -> float:
-    value = float(text)
-    if not math.isfinite(value):
-        raise ValueError(f"the number {text[:40]} is beyond the range of a double")
-    return value
-
-
-def _bounded_int(text: str) -> int:
-    if len(text.lstrip("-")) > MAX_INTEGER_DIGITS:
-        raise ValueError(f"the integer {text[:24]}… has more than {MAX_INTEGER_DIGITS} digits")
-    return int(text)
-
-
-def _no_constant(name: str) -> Any:
-    raise ValueError(f"{name} is not a JSON number")
-
-
 def parse_json(text: str | bytes, source: str, error: type[SotseqError]) -> Any:
     """Plain JSON: no ``NaN``/``Infinity``, finite floats, integers of at most 18 digits.
 
+    Read by :class:`~sotseq.io.json_stream.JsonStreamReader` (the reader of request bodies
+    too), with no numeric arrays and no cap on the values beyond the text's own size.
+
     Raises:
-        error: ``source`` is not such a document; the message says where and why.
+        error: ``source`` is not such a document; the message says why.
     """
-    if isinstance(text, bytes):
-        text = decode_text(text, source, error)
-    try:
-        return json.loads(
-            text,
-            parse_float=_finite_float,
-            parse_int=_bounded_int,
-            parse_constant=_no_constant,
-        )
-    except json.JSONDecodeError as exc:
-        raise error(f"cannot read {source}: {exc}") from None
-    except (ValueError, RecursionError) as exc:
-        reason = "it nests too deeply" if isinstance(exc, RecursionError) else str(exc)
-        raise error(f"cannot read {source}: {reason}") from None
+    data = text.encode("utf-8", errors="surrogatepass") if isinstance(text, str) else text
+    return load_json_stream(data, source, error, arrays=frozenset(), max_values=None)
 
 
 def read_json(

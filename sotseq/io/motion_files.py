@@ -32,6 +32,7 @@ import numpy as np
 from sotseq.errors import MotionFileError
 from sotseq.io.atomic import atomic_write
 from sotseq.io.files import MAX_MOTION_FILE_BYTES, decode_text, parse_json, read_bounded
+from sotseq.io.json_stream import load_json_stream
 from sotseq.motion import MOTION_SCHEMA, Motion, make_motion
 from sotseq.robots.model import load_robot
 
@@ -239,5 +240,5 @@ def read_motion(
         return _read_npz(data, path, robot, max_frames)
     if suffix == ".csv":
         return _read_csv(data, path, robot, max_frames)
-    document = parse_json(data, f"JSON motion {path}", MotionFileError)
+    document = load_json_stream(data, f"JSON motion {path}", MotionFileError)
     return motion_from_json(document, robot=robot, max_frames=max_frames)

@@ -53,13 +53,16 @@ def test_read_bounded_stops_at_the_limit(tmp_path: Path) -> None:
 @pytest.mark.parametrize(
     ("text", "reason"),
     [
-        ('{"dt": NaN}', "NaN is not a JSON number"),
-        ('{"dt": Infinity}', "Infinity is not a JSON number"),
-        ('{"dt": -Infinity}', "-Infinity is not a JSON number"),
+        ('{"dt": NaN}', "NaN, Infinity"),
+        ('{"dt": Infinity}', "NaN, Infinity"),
+        ('{"dt": -Infinity}', "a digit is required after the minus sign"),
         ('{"dt": 1e400}', "beyond the range of a double"),
         ('{"n": ' + "9" * 5000 + "}", "more than 18 digits"),
-        ("[" * 100_000 + "]" * 100_000, "nests too deeply"),
-        ('{"a": 1', "Expecting"),
+        ("[" * 100_000 + "]" * 100_000, "nests deeper"),
+        ('{"a": 1', "ends before its document"),
+        ("", "it is empty"),
+        ("[1] [2]", "text follows its document"),
+        ('{"a": nul}', "is no JSON value"),
         (b'{"robot": "\xff"}', "is not UTF-8 text"),
     ],
 )
@@ -93,7 +96,7 @@ def _document(talos, **changes) -> dict:
 @pytest.mark.parametrize(
     ("text", "reason"),
     [
-        ('{"robot": "talos", "dt": NaN, "q": [[0]]}', "NaN is not a JSON number"),
+        ('{"robot": "talos", "dt": NaN, "q": [[0]]}', "NaN, Infinity"),
         ('{"robot": "talos", "dt": 1e999, "q": [[0]]}', "beyond the range of a double"),
         ('{"robot": "talos", "dt": 0.005, "q": [[' + "1" * 40 + "]]}", "more than 18 digits"),
     ],

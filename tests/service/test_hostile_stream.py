@@ -44,8 +44,8 @@ def with_value(column: int, value: Any) -> list[Any]:
 MESSAGES: list[tuple[str, str | bytes, str]] = [
     ("binary frame", b"\x00\x01\x02", "binary"),
     ("binary JSON", b'{"t": 0, "q": []}', "binary"),
-    ("not JSON", "hello", "Expecting value"),
-    ("empty text", "", "Expecting value"),
+    ("not JSON", "hello", "no JSON value starts with"),
+    ("empty text", "", "it is empty"),
     ("truncated JSON", '{"t": 0.0, "q": [', "cannot read"),
     ("deep list 20 000", deep(20_000), "nests"),
     ("deep list 40", deep(40), "nests"),

@@ -98,7 +98,7 @@ def test_malformed_messages_get_error_events_and_the_stream_goes_on(service, tal
     answers = asyncio.run(_exchange(_ws(service), messages))
     assert answers[0]["type"] == "ready"
     errors = [a["detail"] for a in answers if a["type"] == "error"]
-    expected = ["Expecting value", "JSON object", '"t"', "39 values", "NaN", "t must be a number"]
+    expected = ["is no JSON value", "JSON object", '"t"', "39 values", "NaN", "t must be a number"]
     expected += ["binary", "period"]
     assert len(errors) == len(expected)
     for detail, fragment in zip(errors, expected, strict=True):
