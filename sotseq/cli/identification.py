@@ -22,7 +22,9 @@ from sotseq.cli.output import (
     write_json,
 )
 from sotseq.identification import (
+    UNEXPLAINED_LIMIT,
     IdentificationSettings,
+    RecognisedTask,
     Stack,
     identify_stack,
     prepare_identification,
@@ -101,21 +103,45 @@ def _cmd_identify(args: argparse.Namespace) -> int:
     return 0
 
 
+MAX_REASONS_SHOWN = 3  # unidentifiable parameters printed per task (the JSON has them all)
+
+
 def _print_stack(stack: Stack) -> None:
-    table = new_table(f"recognised stack ({stack.t_start:.2f}–{stack.t_end:.2f} s)", STACK_COLUMNS)
+    window = f"{stack.t_start:.2f}–{stack.t_end:.2f} s"
+    title = (
+        f"recognised stack ({window})"
+        if stack.explained
+        else f"NOT EXPLAINED ({window}): the candidates that came closest, not a result"
+    )
+    table = new_table(title, STACK_COLUMNS)
     for task in stack.tasks:
+        unknown = task.unidentifiable
         table.add_row(
             str(task.priority),
             task.name + (f" (≡ {', '.join(task.alternatives)})" if task.alternatives else ""),
             task.kind,
             task.frame or "-",
-            format_vector(task.target),
-            task.law,
+            _target_text(task),
+            "unidentifiable" if {"gain", "kd"} & unknown.keys() else task.law,
             f"{task.r2:.4f}",
             f"{task.explained:.1%}",
             f"{task.confidence:.2f}",
         )
     console.print(table)
+    for task in stack.tasks:
+        for parameter, reason in list(task.unidentifiable.items())[:MAX_REASONS_SHOWN]:
+            console.print(f"{task.name}: {parameter} unidentifiable: {reason}", highlight=False)
+        hidden = len(task.unidentifiable) - MAX_REASONS_SHOWN
+        if hidden > 0:
+            console.print(f"{task.name}: {hidden} more unidentifiable (see the JSON)")
+    if not stack.explained:
+        misses = ", ".join(stack.near_misses) or "none"
+        console.print(
+            f"not explained: {stack.unexplained:.0%} of the motion is left by the closest "
+            f"stack (the limit is {UNEXPLAINED_LIMIT:.0%}); candidates still moving that no "
+            f"task model fits: {misses}",
+            highlight=False,
+        )
     held = ", ".join(f"{c.name} ({c.reason})" for c in stack.constraints) or "none"
     console.print(
         f"constraints: {held}\nremaining motion after each selection: "
@@ -124,6 +150,15 @@ def _print_stack(stack: Stack) -> None:
         f"noise σ {stack.noise_std:.2g} rad",
         highlight=False,
     )
+
+
+def _target_text(task: RecognisedTask) -> str:
+    """The target as the table shows it: "unidentifiable", or "?" for its unknown entries."""
+    unknown = task.unidentifiable
+    if "target" in unknown:
+        return "unidentifiable"
+    entries = [i for i in range(task.target.size) if f"target[{i}]" in unknown]
+    return format_vector(task.target, entries)
 
 
 def _plot_stack(stack: Stack, output: str, title: str) -> None:

@@ -22,9 +22,10 @@ from sotseq.io.atomic import atomic_write
 console = Console(width=None if sys.stdout.isatty() else 150)
 
 
-def format_vector(values: np.ndarray) -> str:
-    """``values: (n,)`` as ``(+0.450, -0.453, +0.866)``."""
-    return "(" + ", ".join(f"{v:+.3f}" for v in values) + ")"
+def format_vector(values: np.ndarray, unknown: Iterable[int] = ()) -> str:
+    """``values: (n,)`` as ``(+0.450, -0.453, +0.866)``, ``?`` at the indices ``unknown``."""
+    hidden = set(unknown)
+    return "(" + ", ".join("?" if i in hidden else f"{v:+.3f}" for i, v in enumerate(values)) + ")"
 
 
 def new_table(title: str, columns: Iterable[str]) -> Table:

@@ -23,12 +23,20 @@ from sotseq.identification.context import (
     prepare_identification,
 )
 from sotseq.identification.identify import identify_stack, identify_window, projected_motion_norms
-from sotseq.identification.stack import STACK_SCHEMA, Stack, stack_to_json
+from sotseq.identification.stack import (
+    STACK_SCHEMA,
+    UNEXPLAINED_LIMIT,
+    RecognisedTask,
+    Stack,
+    stack_to_json,
+)
 
 __all__ = [
     "STACK_SCHEMA",
+    "UNEXPLAINED_LIMIT",
     "IdentificationContext",
     "IdentificationSettings",
+    "RecognisedTask",
     "Stack",
     "identify_stack",
     "identify_window",

@@ -186,6 +186,7 @@ def _recognised_stack(selection: _Selection, held: list[HeldConstraint]) -> Stac
         projected_norms=np.array(selection.norms),
         times=window.times,
         projection_times=window.coarse_times,
+        near_misses=tuple(selection.near_misses),
         velocity=context.velocity,
         sweep=context.sweep,
     )

@@ -52,6 +52,9 @@ logger = logging.getLogger(__name__)
 FREE_DIRECTION_SHARE = 0.1  # a direction keeping less of its mobility under P_c is not free
 
 
+NEAR_MISSES = 3  # candidates a stack names as the closest when none of a round fits
+
+
 def _displacement(velocity: np.ndarray, dt: float) -> np.ndarray:
     """∫₀ᵗ v dτ with the trapezoidal rule: ``(..., T, n)`` → same shape."""
     steps = 0.5 * (velocity[..., 1:, :] + velocity[..., :-1, :]) * dt
@@ -131,6 +134,8 @@ class _Selection:
             task's share of E(P_c q̇) and its equivalent candidates.
         norms: ‖q̇‖(t), ‖P_c q̇‖(t), then ‖P q̇‖(t) after each selection, each ``(T',)``.
         ratios: E(P q̇) / E(P_c q̇) after the constraints, then after each selection.
+        near_misses: when the loop ended on a round whose candidates all moved but none
+            fitted, the :data:`NEAR_MISSES` of them that fitted best (lowest χ first).
     """
 
     window: _Window
@@ -156,6 +161,7 @@ class _Selection:
     explained: dict[str, float] = field(default_factory=dict)
     alternatives: dict[str, tuple[str, ...]] = field(default_factory=dict)
     ratios: list[float] = field(default_factory=lambda: [1.0])
+    near_misses: list[str] = field(default_factory=list)
 
     def project(self, projector: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """P q̇ ``(T', nv)`` and P ε̇ ``(T', nv, draws)``."""
@@ -443,6 +449,8 @@ def _select_tasks(state: _Selection) -> None:
         round_ = _selection_round(state)
         acceptable = _acceptable(round_, settings)
         if not acceptable:
+            nearest = sorted(round_, key=lambda c: c.chi if np.isfinite(c.chi) else np.inf)
+            state.near_misses = [c.name for c in nearest[:NEAR_MISSES]]
             break
         best = _choose(acceptable, library, state.selected)
         _push(state, best, round_)

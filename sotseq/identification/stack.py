@@ -21,6 +21,9 @@ from sotseq.identification.velocity import VelocityEstimate
 from sotseq.robots.kinematics import KinematicsSweep
 
 STACK_SCHEMA = "sotseq/stack/v1"
+# A stack leaving more of the motion's significance than this is no answer: its document says
+# "not explained" and lists its tasks as the candidates that came closest.
+UNEXPLAINED_LIMIT = 0.25
 
 
 @dataclass(frozen=True)
@@ -41,6 +44,10 @@ class RecognisedTask:
         target_direction: for gaze, the unit direction of the target from the head.
         parameters: the model's named parameters (second-order: kp, kd, zeta; minimum-jerk:
             t0…t3 [s], K1…K3); empty for the exponential, whose gain says it all.
+        unidentifiable: the parameters (``target``, ``gain``, a name of ``parameters``) the
+            motion does not determine, with the reason (``target[i]``: one joint of a posture
+            reference; :mod:`sotseq.identification.plausibility`): the document writes
+            ``null`` for them.
     """
 
     name: str
@@ -58,6 +65,7 @@ class RecognisedTask:
     alternatives: tuple[str, ...] = ()
     target_direction: np.ndarray | None = None
     parameters: dict[str, float] = field(default_factory=dict)
+    unidentifiable: dict[str, str] = field(default_factory=dict)
     fit: TaskFit | None = field(default=None, repr=False, compare=False)
 
     @property
@@ -106,6 +114,8 @@ class Stack:
             constraints and after each selection (paper Figs. 3 and 7), at ``projection_times``.
         times: ``(T,)`` [s] of the window's frames.
         projection_times: ``(T',)`` [s], the frames the projections run on.
+        near_misses: candidates whose motion stayed but whose task model did not fit, the
+            best-fitting first (why the selection stopped short).
         velocity: the velocity estimate (not serialised).
         sweep: the kinematics sweep (not serialised).
     """
@@ -122,12 +132,18 @@ class Stack:
     projected_norms: np.ndarray = field(repr=False)
     times: np.ndarray = field(repr=False)
     projection_times: np.ndarray = field(repr=False)
+    near_misses: tuple[str, ...] = ()
     velocity: VelocityEstimate | None = field(default=None, repr=False, compare=False)
     sweep: KinematicsSweep | None = field(default=None, repr=False, compare=False)
 
     @property
     def names(self) -> list[str]:
         return [t.name for t in self.tasks]
+
+    @property
+    def explained(self) -> bool:
+        """Whether the tasks explain the motion: at most :data:`UNEXPLAINED_LIMIT` is left."""
+        return bool(self.unexplained <= UNEXPLAINED_LIMIT)
 
     def task(self, name: str) -> RecognisedTask:
         for recognised in self.tasks:
@@ -137,20 +153,24 @@ class Stack:
 
 
 def _stack_json_task(task: RecognisedTask) -> dict[str, Any]:
+    unknown = task.unidentifiable
     document: dict[str, Any] = {
         "name": task.name,
         "kind": task.kind,
         "frame": task.frame,
         "priority": task.priority,
-        "target": [float(x) for x in task.target],
-        "gain": float(task.gain),
+        "target": None
+        if "target" in unknown
+        else [None if f"target[{i}]" in unknown else float(x) for i, x in enumerate(task.target)],
+        "gain": None if "gain" in unknown else float(task.gain),
         "model": task.model,
         "residual_rms": float(task.residual_rms),
         "r2": float(task.r2),
         "explained": float(task.explained),
         "confidence": float(task.confidence),
         "alternatives": list(task.alternatives),
-        "parameters": {k: float(v) for k, v in task.parameters.items()},
+        "parameters": {k: None if k in unknown else float(v) for k, v in task.parameters.items()},
+        "unidentifiable": dict(unknown),
     }
     if task.other_frame is not None:
         document["other_frame"] = task.other_frame
@@ -160,13 +180,22 @@ def _stack_json_task(task: RecognisedTask) -> dict[str, Any]:
 
 
 def stack_to_json(stack: Stack) -> dict[str, Any]:
-    """The Stack as JSON (``schema: sotseq/stack/v1``)."""
+    """The Stack as JSON (``schema: sotseq/stack/v1``).
+
+    ``verdict`` is ``"explained"`` with the recognised ``tasks``, or ``"not explained"``
+    (:attr:`Stack.explained`) with ``tasks`` empty and the tasks that came closest in
+    ``closest``; ``near_misses`` names the candidates that still moved but did not fit.
+    """
+    tasks = [_stack_json_task(t) for t in stack.tasks]
     return {
         "schema": STACK_SCHEMA,
         "robot": stack.robot,
         "t_start": stack.t_start,
         "t_end": stack.t_end,
-        "tasks": [_stack_json_task(t) for t in stack.tasks],
+        "verdict": "explained" if stack.explained else "not explained",
+        "tasks": tasks if stack.explained else [],
+        "closest": [] if stack.explained else tasks,
+        "near_misses": list(stack.near_misses),
         "constraints": [
             {
                 "name": c.name,

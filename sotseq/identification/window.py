@@ -19,6 +19,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from sotseq.identification.context import IdentificationContext
+from sotseq.identification.plausibility import implausible
 from sotseq.identification.projector import _gram
 from sotseq.identification.stack import HeldConstraint, RecognisedTask
 from sotseq.identification.task_models import (
@@ -228,7 +229,8 @@ def _recognised(
 
     χ the fit's residual over the expected residual (:meth:`_Window.chi`; a velocity-domain
     fit carries its own). For gaze, ``target_direction`` is the unit vector from the head's
-    origin at the window's last frame to the fitted point.
+    origin at the window's last frame to the fitted point. Parameters outside their plausible
+    range are listed in ``unidentifiable`` (:mod:`sotseq.identification.plausibility`).
     """
     task = window.context.library[name]
     fit = window.fit(name)
@@ -236,10 +238,16 @@ def _recognised(
         chi = fit.details["velocity_chi"]
     else:
         chi = window.chi(fit, window.feature_noise(name))
-    direction = None
+    direction = origin = None
     if isinstance(task, GazeTask):
         origin = window.context.sweep.extras[name]["origin"][window.frames.stop - 1]
         direction = (fit.target - origin) / np.linalg.norm(fit.target - origin)
+    robot = window.context.robot
+    positions = window.context.velocity.q[window.frames, :3]
+    root = positions.mean(axis=0) if robot.root_nq else np.zeros(3)
+    unidentifiable = implausible(
+        robot, task, np.asarray(fit.target), fit.gain, fit.details, window.context.dt, root, origin
+    )
     return RecognisedTask(
         name=name,
         kind=task.kind,
@@ -256,5 +264,6 @@ def _recognised(
         alternatives=alternatives,
         target_direction=direction,
         parameters=dict(fit.details),
+        unidentifiable=unidentifiable,
         fit=fit,
     )

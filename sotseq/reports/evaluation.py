@@ -42,6 +42,8 @@ class MotionResult:
     replay_joint_rms: float  # [rad]
     confidence: float
     identify_seconds: float
+    explained: bool = True  # the stack's verdict (Stack.explained)
+    unidentifiable: tuple[str, ...] = ()  # "task.parameter" the stack reports unidentifiable
 
     @property
     def exact(self) -> bool:
@@ -119,6 +121,8 @@ class EvaluationReport:
             "median_replay_feature_rms": self.median_replay_feature_rms,
             "median_replay_joint_rms_rad": self.median_replay_joint_rms,
             "mean_identify_seconds": float(np.mean([r.identify_seconds for r in self.results])),
+            "not_explained_share": float(np.mean([not r.explained for r in self.results])),
+            "unidentifiable_parameters": sum(len(r.unidentifiable) for r in self.results),
         }
 
 
@@ -172,6 +176,10 @@ def compare(
         replay_joint_rms=replay_joint_rms,
         confidence=stack.confidence,
         identify_seconds=seconds,
+        explained=stack.explained,
+        unidentifiable=tuple(
+            f"{t.name}.{parameter}" for t in stack.tasks for parameter in t.unidentifiable
+        ),
     )
 
 
