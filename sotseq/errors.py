@@ -83,6 +83,10 @@ class ControllerError(SotseqError):
     """The stack-of-tasks controller was given an inconsistent stack or schedule."""
 
 
+class IdentificationError(SotseqError):
+    """Identification cannot run as asked (a weighted identification without its reference)."""
+
+
 class ScenarioError(SotseqError):
     """A scenario could not be generated with the requested settings."""
 

@@ -15,6 +15,10 @@
 - :mod:`sotseq.identification.identify`: the orchestration — the task model per window, the
   constraints, the selection, the stack.
 - :mod:`sotseq.identification.replay`: re-running a recognised stack to check it.
+- :mod:`sotseq.identification.plausibility`: the ranges outside which a fitted parameter is
+  reported unidentifiable.
+- :mod:`sotseq.identification.weighted`: weighted-task identification of a weighted-QP IK
+  (the inverse KKT), beside the strict-priority one.
 """
 
 from sotseq.identification.context import (
@@ -30,6 +34,7 @@ from sotseq.identification.stack import (
     Stack,
     stack_to_json,
 )
+from sotseq.identification.weighted import WeightedStack, WeightedTask, identify_weighted
 
 __all__ = [
     "STACK_SCHEMA",
@@ -38,7 +43,10 @@ __all__ = [
     "IdentificationSettings",
     "RecognisedTask",
     "Stack",
+    "WeightedStack",
+    "WeightedTask",
     "identify_stack",
+    "identify_weighted",
     "identify_window",
     "prepare_identification",
     "projected_motion_norms",

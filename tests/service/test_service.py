@@ -82,7 +82,9 @@ def test_identify_with_a_client_library_and_subset(client, reach_motion):
     names = ["right_hand", "left_foot", "right_foot"]  # contacts must be candidates too
     body = {"motion": _body(reach_motion), "library": library, "candidates": names}
     answer = client.post("/v1/identify", json=body).json()
-    assert [t["name"] for t in answer["tasks"]] == ["right_hand"]
+    # the motion's CoM and left-hand tasks are not among the candidates: 74 % stays unexplained
+    assert answer["verdict"] == "not explained" and answer["tasks"] == []
+    assert [t["name"] for t in answer["closest"]] == ["right_hand"]
 
 
 def test_segment_matches_library(client, boxing):

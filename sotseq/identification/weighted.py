@@ -1,0 +1,308 @@
+"""Weighted-task identification: the inverse KKT of a weighted-QP differential IK.
+
+A weighted IK (pink, placo, mink, :class:`~sotseq.simulation.generators.WeightedIKController`)
+chooses at each frame
+
+    q̇ = argmin Σᵢ wᵢ‖Jᵢ q̇ + λᵢ eᵢ‖² + δ‖q̇‖²   subject to   J_c q̇ = −λ_c e_c,
+
+so its q̇ satisfies, in the null space N(t) of the hard rows J_c (contacts, and the joints
+sitting at a position or velocity limit at that frame, which a QP's box holds),
+
+    Nᵀ [Σᵢ wᵢ Jᵢᵀ(Jᵢ q̇ + λᵢ (sᵢ(q) − sᵢ*)) + δ q̇] = 0
+
+(Englert, Vien & Toussaint, IJRR 2017). For a task whose error is linear in its target,
+e = s(q) − s* with J = ∂s/∂q (frame positions, CoM, relative positions, postures), that is
+linear in (wᵢ, aᵢ = wᵢλᵢ, bᵢ = wᵢλᵢsᵢ*, δ): one least-squares problem over all frames. The
+reference task's weight is 1 (the posture regulariser's, :data:`REFERENCE`), which makes it
+inhomogeneous. Tasks are chosen by backward elimination from every candidate: a candidate
+whose weight comes out below the regulariser's, or whose gain non-positive, is no task of a
+weighted IK and goes first, then
+one whose term in the stationarity does not stand out of the residual left, then the one
+whose removal lowers the Bayesian information criterion most, while one does. Then
+
+    λᵢ = aᵢ / wᵢ,   sᵢ* = bᵢ / aᵢ,
+
+and the weights are reported relative to the reference's.
+
+Scope (issue 13 continues): the velocity level only, tasks whose error is ``s(q) − s*``
+(orientation, pose and gaze candidates are not tried: their error is not linear in the
+target), one stack per window; the strict-priority identifier
+(:mod:`sotseq.identification.identify`) stays the default.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from sotseq.errors import IdentificationError
+from sotseq.identification.context import IdentificationContext
+from sotseq.tasks import Task
+
+REFERENCE = "posture"  # the candidate whose weight the others are relative to
+LIMIT_TOLERANCE = 1e-4  # [rad] a joint this close to a position limit sits at it
+VELOCITY_LIMIT_SHARE = 0.999  # a joint this close to its velocity limit sits at it
+STAND_OUT = 3.0  # a task's term must exceed this many times the residual the fit leaves
+STRIDE_SECONDS = 0.02  # [s] frames used: one per stride (the filtered q̇ has nothing faster)
+
+
+@dataclass(frozen=True)
+class WeightedTask:
+    """One task of a recognised weighted IK.
+
+    Attributes:
+        name, kind: the candidate.
+        weight: wᵢ / w_reference.
+        gain: λᵢ [1/s].
+        target: sᵢ* (for the reference posture: in the joint directions the contacts and the
+            tasks leave free only; elsewhere it is not identified).
+    """
+
+    name: str
+    kind: str
+    weight: float
+    gain: float
+    target: np.ndarray
+
+
+@dataclass(frozen=True)
+class WeightedStack:
+    """The weighted IK recognised in a window: its tasks (the reference included), the
+    damping δ / w_reference, and the residual left over the stationarity's scale."""
+
+    robot: str
+    tasks: tuple[WeightedTask, ...]
+    damping: float
+    relative_residual: float
+    t_start: float
+    t_end: float
+
+    @property
+    def names(self) -> list[str]:
+        return [t.name for t in self.tasks]
+
+    def task(self, name: str) -> WeightedTask:
+        return next(t for t in self.tasks if t.name == name)
+
+
+def linear_error(task: Task) -> bool:
+    """Whether the task's error is s(q) − s* with J = ∂s/∂q (what this identifier fits)."""
+    return type(task).error is Task.error and type(task).jacobian is Task.jacobian
+
+
+def identify_weighted(
+    context: IdentificationContext,
+    contacts: Sequence[str],
+    start: int = 0,
+    stop: int | None = None,
+    reference: str = REFERENCE,
+) -> WeightedStack:
+    """The weighted IK behind frames ``[start, stop)`` of a prepared context.
+
+    Raises:
+        IdentificationError: the library has no ``reference`` candidate with a linear error.
+    """
+    library = context.library
+    if reference not in library.names or not linear_error(library[reference]):
+        raise IdentificationError(
+            f"weighted identification needs a {reference!r} candidate (posture) as the weight "
+            "reference"
+        )
+    stop = context.motion.n_frames if stop is None else stop
+    stride = max(1, round(STRIDE_SECONDS / context.dt))
+    frames = np.arange(start, stop, stride)
+    null = _null_spaces(context, contacts, frames)
+    qdot = context.velocity.qdot[frames]
+    candidates = [
+        name
+        for name in library.names
+        if name not in contacts and name != reference and linear_error(library[name])
+    ]
+    blocks = {name: _regressors(context, name, frames, null, qdot) for name in candidates}
+    base = _regressors(context, reference, frames, null, qdot)
+    blocks = {name: block for name, block in blocks.items() if _moves(block, base)}
+    damping = np.einsum("tvk,tv->tk", null, qdot)[..., None]  # Nᵀ q̇: δ's column
+    rhs = -base[:, :, 0].ravel()  # the reference's w = 1 term
+    fixed = [base[:, :, 1:], damping]
+    # the velocity estimate's errors are correlated over its filter window: one sample each
+    samples = max(round((stop - start) / max(context.velocity.window, 1)), 2)
+    chosen = _eliminate(fixed, blocks, rhs, samples)
+    fit = _solve(fixed, [blocks[name] for name in chosen], rhs)
+    return _stack(context, reference, chosen, fit, rhs, frames)
+
+
+def _term(block: np.ndarray, coefficients: np.ndarray) -> np.ndarray:
+    """A task's term of the stationarity, Nᵀ wJᵀ(Jq̇ + λ(s − s*)), at every frame."""
+    return block.reshape(-1, block.shape[-1]) @ coefficients
+
+
+def _moves(block: np.ndarray, base: np.ndarray) -> bool:
+    """Whether a candidate moves in the hard rows' null space at all (a feature the contacts
+    hold, the feet's distance, has no column there)."""
+    scale = np.linalg.norm(base[:, :, 2:])
+    return bool(np.linalg.norm(block[:, :, 2:]) > 1e-6 * scale)
+
+
+def _eliminate(
+    fixed: list[np.ndarray], blocks: dict[str, np.ndarray], rhs: np.ndarray, samples: int
+) -> list[str]:
+    """Backward elimination from every candidate. While any is, drop the one whose weight is
+    the furthest below the regulariser's or whose gain the most negative (the reference is
+    the regulariser: every task weighs more); then, while any is, the one whose term stands
+    least out of the residual (:data:`STAND_OUT`: a residual that is model error, not white
+    noise, is partly absorbed by any further candidate); then, while one does, the one whose
+    removal lowers the BIC most. (Forward selection takes a CoM first: it moves with every
+    limb, so alone it explains more than any one hand, and the hands never displace it.)
+    The BIC counts ``samples`` effective samples: one per window of the velocity filter,
+    over which the errors of the estimate, shared by all of a frame's rows, are correlated.
+    """
+    chosen = list(blocks)
+    while chosen:
+        fit = _solve(fixed, [blocks[name] for name in chosen], rhs)
+        # a weight below the regulariser's (1) or a non-positive gain: no task of a weighted IK
+        signs = [min(fit.block(i)[0] - 1.0, fit.block(i)[1]) for i in range(len(chosen))]
+        if min(signs) <= 0:
+            chosen.pop(int(np.argmin(signs)))
+            continue
+        terms = [np.linalg.norm(_term(blocks[name], fit.block(i))) for i, name in enumerate(chosen)]
+        if min(terms) < STAND_OUT * np.sqrt(fit.rss):
+            chosen.pop(int(np.argmin(terms)))
+            continue
+        bic = _bic(fit, samples)
+        trials = []
+        for i in range(len(chosen)):
+            rest = chosen[:i] + chosen[i + 1 :]
+            trials.append(_bic(_solve(fixed, [blocks[name] for name in rest], rhs), samples))
+        best = int(np.argmin(trials))
+        if trials[best] >= bic:
+            break
+        chosen.pop(best)
+    return chosen
+
+
+def _null_spaces(
+    context: IdentificationContext, contacts: Sequence[str], frames: np.ndarray
+) -> np.ndarray:
+    """``(T, nv, k)`` orthonormal bases of the null space of the hard rows at each frame: the
+    contacts' Jacobians and the joints at a limit (the number k is the smallest over frames;
+    at frames with fewer hard rows the basis is cut to the best-conditioned k directions)."""
+    robot = context.robot
+    nv = robot.nv
+    rows = [context.sweep.jacobians[name][frames] for name in contacts]
+    locked = _at_limits(context, frames)
+    selection = np.zeros((frames.size, nv, nv))
+    index = np.arange(nv)
+    selection[:, index, index] = locked
+    hard = np.concatenate([*rows, selection], axis=1) if rows else selection
+    _, singular, vt = np.linalg.svd(hard, full_matrices=True)
+    scale = np.maximum(singular[:, :1], 1e-300)
+    rank = np.sum(singular > 1e-9 * scale, axis=1)
+    k = nv - int(np.max(rank))
+    return np.transpose(vt[:, nv - k :, :], (0, 2, 1))
+
+
+def _at_limits(context: IdentificationContext, frames: np.ndarray) -> np.ndarray:
+    """``(T, nv)`` 1 where a joint sits at a position or velocity limit (root: never)."""
+    robot = context.robot
+    model = robot.model
+    q = context.velocity.q[frames]
+    qdot = context.velocity.qdot[frames]
+    locked = np.zeros((frames.size, robot.nv))
+    for joint in model.joints[1:]:
+        if joint.nq != 1 or joint.nv != 1 or joint.idx_v < robot.root_nv:
+            continue
+        iq, iv = joint.idx_q, joint.idx_v
+        at_position = (q[:, iq] <= model.lowerPositionLimit[iq] + LIMIT_TOLERANCE) | (
+            q[:, iq] >= model.upperPositionLimit[iq] - LIMIT_TOLERANCE
+        )
+        at_velocity = np.abs(qdot[:, iv]) >= VELOCITY_LIMIT_SHARE * model.velocityLimit[iv]
+        locked[:, iv] = at_position | at_velocity
+    return locked
+
+
+def _regressors(
+    context: IdentificationContext,
+    name: str,
+    frames: np.ndarray,
+    null: np.ndarray,
+    qdot: np.ndarray,
+) -> np.ndarray:
+    """``(T, k, 2 + dim)`` the columns of (w, a, b) for candidate ``name``:
+    NᵀJᵀJq̇, NᵀJᵀs and −NᵀJᵀ."""
+    jacobian = context.sweep.jacobians[name][frames]  # (T, f, nv)
+    feature = context.sweep.features[name][frames]  # (T, f)
+    projected = np.einsum("tvk,tfv->tkf", null, jacobian)  # NᵀJᵀ (T, k, f)
+    task_velocity = np.einsum("tfv,tv->tf", jacobian, qdot)
+    return np.concatenate(
+        [
+            np.einsum("tkf,tf->tk", projected, task_velocity)[..., None],
+            np.einsum("tkf,tf->tk", projected, feature)[..., None],
+            -projected,
+        ],
+        axis=2,
+    )
+
+
+@dataclass(frozen=True)
+class _Fit:
+    coefficients: np.ndarray  # fixed columns first, then each block's (w, a, b…)
+    fixed_columns: int
+    block_sizes: tuple[int, ...]
+    rss: float
+
+    def block(self, i: int) -> np.ndarray:
+        start = self.fixed_columns + sum(self.block_sizes[:i])
+        return self.coefficients[start : start + self.block_sizes[i]]
+
+
+def _solve(fixed: list[np.ndarray], blocks: list[np.ndarray], rhs: np.ndarray) -> _Fit:
+    columns = [c.reshape(-1, c.shape[-1]) for c in [*fixed, *blocks]]
+    matrix = np.concatenate(columns, axis=1)
+    norms = np.linalg.norm(matrix, axis=0)
+    norms[norms == 0] = 1.0
+    scaled, *_ = np.linalg.lstsq(matrix / norms, rhs, rcond=None)
+    coefficients = scaled / norms
+    residual = rhs - matrix @ coefficients
+    return _Fit(
+        coefficients,
+        sum(c.shape[-1] for c in fixed),
+        tuple(b.shape[-1] for b in blocks),
+        float(residual @ residual),
+    )
+
+
+def _bic(fit: _Fit, samples: int) -> float:
+    """n log(RSS / n) + p log n over ``samples`` effective samples."""
+    parameters = fit.coefficients.size
+    return samples * np.log(max(fit.rss, 1e-300) / samples) + parameters * np.log(samples)
+
+
+def _stack(
+    context: IdentificationContext,
+    reference: str,
+    chosen: list[str],
+    fit: _Fit,
+    rhs: np.ndarray,
+    frames: np.ndarray,
+) -> WeightedStack:
+    library = context.library
+    dim = library[reference].dim
+    reference_gain = float(fit.coefficients[0])
+    reference_target = fit.coefficients[1 : 1 + dim] / reference_gain
+    tasks = [
+        WeightedTask(reference, library[reference].kind, 1.0, reference_gain, reference_target)
+    ]
+    for i, name in enumerate(chosen):
+        w, a, *b = fit.block(i)
+        tasks.append(WeightedTask(name, library[name].kind, float(w), a / w, np.array(b) / a))
+    times = context.sweep.times
+    return WeightedStack(
+        robot=context.robot.source,
+        tasks=tuple(tasks),
+        damping=float(fit.coefficients[1 + dim]),
+        relative_residual=float(np.sqrt(fit.rss / max(rhs @ rhs, 1e-300))),
+        t_start=float(times[frames[0]]),
+        t_end=float(times[frames[-1]]),
+    )
