@@ -16,17 +16,28 @@ linear in (wᵢ, aᵢ = wᵢλᵢ, bᵢ = wᵢλᵢsᵢ*, δ): one least-squares
 reference task's weight is 1 (the posture regulariser's, :data:`REFERENCE`), which makes it
 inhomogeneous. Tasks are chosen by backward elimination from every candidate: a candidate
 whose weight comes out below the regulariser's, or whose gain non-positive, is no task of a
-weighted IK and goes first, then
-one whose term in the stationarity does not stand out of the residual left, then the one
-whose removal lowers the Bayesian information criterion most, while one does. Then
+weighted IK and goes first, then one whose term in the stationarity does not stand out of
+the residual left, then the one whose removal lowers the Bayesian information criterion
+most, while one does. Then
 
     λᵢ = aᵢ / wᵢ,   sᵢ* = bᵢ / aᵢ,
 
 and the weights are reported relative to the reference's.
 
-Scope (issue 13 continues): the velocity level only, tasks whose error is ``s(q) − s*``
-(orientation, pose and gaze candidates are not tried: their error is not linear in the
-target), one stack per window; the strict-priority identifier
+Two things a controller decides that the stationarity must be written with are fitted as
+hypotheses (:data:`HYPOTHESES`), the one leaving the smaller residual kept:
+
+- the velocity: a continuous-time IK is seen through the filtered derivative; a controller
+  solving one QP per sample and integrating its step (pink) satisfies the condition exactly
+  with the forward step (q_{k+1} ⊖ q_k)/dt at q_k;
+- a frame position's error: ``world``, p − p*; or ``body-log6``, the translation part of the
+  body-frame log₆(T*⁻¹T) to the pose (R₀, p*) — pink's ``FrameTask`` with no orientation
+  cost, R₀ the frame's orientation when the window starts. That error is linear in p*, its
+  Jacobian is not: each target is searched for (:func:`_refined_targets`).
+
+Scope (issue 13 continues): the velocity level only; posture, CoM, relative positions and
+frame positions (orientation, pose and gaze candidates are not tried); one stack per window;
+weights need an exact velocity (noiseless motions); the strict-priority identifier
 (:mod:`sotseq.identification.identify`) stays the default.
 """
 
@@ -34,17 +45,34 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+import pinocchio as pin
+from scipy.optimize import least_squares, lsq_linear
 
 from sotseq.errors import IdentificationError
 from sotseq.identification.context import IdentificationContext
-from sotseq.tasks import Task
+from sotseq.tasks import FramePositionTask, Task
 
 REFERENCE = "posture"  # the candidate whose weight the others are relative to
 LIMIT_TOLERANCE = 1e-4  # [rad] a joint this close to a position limit sits at it
 VELOCITY_LIMIT_SHARE = 0.999  # a joint this close to its velocity limit sits at it
 STAND_OUT = 3.0  # a task's term must exceed this many times the residual the fit leaves
+TARGET_EVALUATIONS = 60  # residual evaluations refining the body-convention targets
+# (velocity, frame-task error): a continuous-time IK seen through the filtered derivative,
+# with world errors; a per-sample QP integrated forward (pink), with pink's body-frame
+# errors; and the two mixed. World errors first: they cost one fit each.
+HYPOTHESES = (
+    ("filtered", "world"),
+    ("forward", "world"),
+    ("forward", "body"),
+    ("filtered", "body"),
+)
+# a world-error hypothesis leaving less of the stationarity than this needs no body-frame one
+# (whose target search costs ~20 fits): the project's own weighted IK leaves 0.1-2 %, pink's
+# 5-16 % with world errors and 1e-9 with its own
+EXPLAINED_RESIDUAL = 0.03
 STRIDE_SECONDS = 0.02  # [s] frames used: one per stride (the filtered q̇ has nothing faster)
 
 
@@ -58,6 +86,8 @@ class WeightedTask:
         gain: λᵢ [1/s].
         target: sᵢ* (for the reference posture: in the joint directions the contacts and the
             tasks leave free only; elsewhere it is not identified).
+        convention: the error fitted: ``world`` (s(q) − s*) or, for a frame position,
+            ``body-log6`` (the translation of pink's body-frame log₆ to (R₀, p*)).
     """
 
     name: str
@@ -65,12 +95,14 @@ class WeightedTask:
     weight: float
     gain: float
     target: np.ndarray
+    convention: str = "world"
 
 
 @dataclass(frozen=True)
 class WeightedStack:
     """The weighted IK recognised in a window: its tasks (the reference included), the
-    damping δ / w_reference, and the residual left over the stationarity's scale."""
+    damping δ / w_reference, the residual left over the stationarity's scale, and the
+    velocity hypothesis that fitted (``filtered`` or ``forward``, see :data:`HYPOTHESES`)."""
 
     robot: str
     tasks: tuple[WeightedTask, ...]
@@ -78,6 +110,7 @@ class WeightedStack:
     relative_residual: float
     t_start: float
     t_end: float
+    velocity: str = "filtered"
 
     @property
     def names(self) -> list[str]:
@@ -101,6 +134,11 @@ def identify_weighted(
 ) -> WeightedStack:
     """The weighted IK behind frames ``[start, stop)`` of a prepared context.
 
+    The hypotheses of :data:`HYPOTHESES` — how the controller's q̇ relates to the samples,
+    and which error its frame-position tasks use — are fitted in turn (the body-frame ones
+    only if no world-error one leaves at most :data:`EXPLAINED_RESIDUAL`), and the one
+    leaving the smallest relative residual is returned (it says which it is).
+
     Raises:
         IdentificationError: the library has no ``reference`` candidate with a linear error.
     """
@@ -112,25 +150,213 @@ def identify_weighted(
         )
     stop = context.motion.n_frames if stop is None else stop
     stride = max(1, round(STRIDE_SECONDS / context.dt))
-    frames = np.arange(start, stop, stride)
+    frames = np.arange(start, stop - 1, stride)
     null = _null_spaces(context, contacts, frames)
-    qdot = context.velocity.qdot[frames]
     candidates = [
         name
         for name in library.names
         if name not in contacts and name != reference and linear_error(library[name])
     ]
-    blocks = {name: _regressors(context, name, frames, null, qdot) for name in candidates}
+    # the velocity estimate's errors are correlated over its filter window: one sample each
+    samples = max(round((stop - start) / max(context.velocity.window, 1)), 2)
+    stacks: list[WeightedStack] = []
+    for velocity, convention in HYPOTHESES:  # the cheap ones first
+        if (
+            stacks
+            and convention == "body"
+            and min(stacks, key=_residual).relative_residual <= EXPLAINED_RESIDUAL
+        ):
+            break  # explained with world errors: no target search
+        stacks.append(
+            _hypothesis(context, reference, candidates, frames, null, samples, velocity, convention)
+        )
+    return min(stacks, key=_residual)
+
+
+def _residual(stack: WeightedStack) -> float:
+    return stack.relative_residual
+
+
+def _hypothesis(
+    context: IdentificationContext,
+    reference: str,
+    candidates: list[str],
+    frames: np.ndarray,
+    null: np.ndarray,
+    samples: int,
+    velocity: str,
+    convention: str,
+) -> WeightedStack:
+    """The stack under one hypothesis: its velocity, its frame tasks' error convention."""
+    qdot = _velocity(context, frames, velocity)
+    q = context.motion.q[frames] if velocity == "forward" else context.velocity.q[frames]
+    body = {
+        name
+        for name in candidates
+        if convention == "body" and isinstance(context.library[name], FramePositionTask)
+    }
     base = _regressors(context, reference, frames, null, qdot)
-    blocks = {name: block for name, block in blocks.items() if _moves(block, base)}
     damping = np.einsum("tvk,tv->tk", null, qdot)[..., None]  # Nᵀ q̇: δ's column
     rhs = -base[:, :, 0].ravel()  # the reference's w = 1 term
     fixed = [base[:, :, 1:], damping]
-    # the velocity estimate's errors are correlated over its filter window: one sample each
-    samples = max(round((stop - start) / max(context.velocity.window, 1)), 2)
+    world = {name: _regressors(context, name, frames, null, qdot) for name in candidates}
+    # body targets: from where each frame ends, by fixed-point rounds over the fit of every
+    # candidate (their Jacobians move with the target; an elimination on a first guess would
+    # drop a true task whose Jacobian is still wrong)
+    # body targets: each refined alone with the regulariser, from where its frame ends; the
+    # chosen ones refined together after the elimination (their Jacobians move with them)
+    targets = {name: _final_position(context, name, frames) for name in body}
+    kinematics = {name: _frame_kinematics(context, name, q) for name in body}
+
+    def blocks_at(names: list[str], trial: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        return _blocks(names, kinematics, world, null, qdot, {**targets, **trial})
+
+    for name in body:
+        targets.update(
+            _refined_targets(
+                fixed, rhs, [name], {name}, targets, lambda t, n=[name]: blocks_at(n, t)
+            )
+        )
+    if len(body) > 1:  # then together: alone, each one's fit misses the others
+        every = sorted(body)
+        targets.update(
+            _refined_targets(fixed, rhs, every, body, targets, lambda t: blocks_at(every, t))
+        )
+    blocks = _blocks(candidates, kinematics, world, null, qdot, targets)
+    blocks = {name: block for name, block in blocks.items() if _moves(block, base)}
     chosen = _eliminate(fixed, blocks, rhs, samples)
+    if body & set(chosen):
+        together = body & set(chosen)
+        targets.update(
+            _refined_targets(fixed, rhs, chosen, together, targets, lambda t: blocks_at(chosen, t))
+        )
+        blocks.update(blocks_at(chosen, {}))
     fit = _solve(fixed, [blocks[name] for name in chosen], rhs)
-    return _stack(context, reference, chosen, fit, rhs, frames)
+    conventions = {name: "body-log6" if name in body else "world" for name in chosen}
+    return _stack(context, reference, chosen, fit, rhs, frames, velocity, conventions)
+
+
+def _refined_targets(
+    fixed: list[np.ndarray],
+    rhs: np.ndarray,
+    candidates: list[str],
+    body: set[str],
+    targets: dict[str, np.ndarray],
+    blocks_at: Any,
+) -> dict[str, np.ndarray]:
+    """The targets of the ``body`` candidates that minimise the residual of the fit of the
+    ``candidates``, each target a parameter of its own error and Jacobian (variable
+    projection: at each trial the weights and gains are solved for, bounded to be positive —
+    unbounded, a target 3 mm off already fits better with a negative weight than the truth's
+    neighbourhood, and the search runs away; scipy's least_squares)."""
+    names = sorted(body)
+    fixed_columns = sum(f.shape[-1] for f in fixed)
+
+    def residual(vector: np.ndarray) -> np.ndarray:
+        trial = {name: vector[3 * i : 3 * i + 3] for i, name in enumerate(names)}
+        blocks = blocks_at(trial)
+        columns = []
+        for name in candidates:
+            block = blocks[name]
+            if name in body:  # the error at the trial target: e = c + M p*
+                block = np.concatenate(
+                    [block[..., :1], block[..., 1:2] + block[..., 2:] @ trial[name][:, None]],
+                    axis=2,
+                )
+            columns.append(block)
+        matrix = np.concatenate([c.reshape(-1, c.shape[-1]) for c in [*fixed, *columns]], axis=1)
+        norms = np.linalg.norm(matrix, axis=0)
+        norms[norms == 0] = 1.0
+        # weights and gains of a weighted IK are positive: only such fits count
+        lower = np.full(matrix.shape[1], -np.inf)
+        lower[fixed_columns:] = 0.0
+        solution = lsq_linear(matrix / norms, rhs, bounds=(lower, np.inf), method="bvls")
+        return rhs - (matrix / norms) @ solution.x
+
+    start = np.concatenate([targets[name] for name in names])
+    result = least_squares(residual, start, x_scale=0.01, max_nfev=TARGET_EVALUATIONS)
+    return {name: result.x[3 * i : 3 * i + 3] for i, name in enumerate(names)}
+
+
+def _blocks(
+    candidates: list[str],
+    kinematics: dict[str, tuple[list[Any], np.ndarray]],
+    world: dict[str, np.ndarray],
+    null: np.ndarray,
+    qdot: np.ndarray,
+    targets: dict[str, np.ndarray],
+) -> dict[str, np.ndarray]:
+    """Every candidate's columns: body-convention ones at their current targets."""
+    return {
+        name: _body_regressors(kinematics[name], null, qdot, targets[name])
+        if name in kinematics
+        else world[name]
+        for name in candidates
+    }
+
+
+def _velocity(context: IdentificationContext, frames: np.ndarray, kind: str) -> np.ndarray:
+    """q̇ at ``frames``: the filtered estimate, or the forward step (q_{k+1} ⊖ q_k)/dt that a
+    controller solving one QP per sample and integrating it (pink) applied at q_k."""
+    if kind == "filtered":
+        return context.velocity.qdot[frames]
+    q, model = context.motion.q, context.robot.model
+    return np.array([pin.difference(model, q[k], q[k + 1]) for k in frames]) / context.dt
+
+
+def _final_position(context: IdentificationContext, name: str, frames: np.ndarray) -> np.ndarray:
+    """Where the frame ends: the first guess of a body-convention target."""
+    return np.array(context.sweep.features[name][frames[-1]][:3])
+
+
+def _frame_kinematics(
+    context: IdentificationContext, name: str, q: np.ndarray
+) -> tuple[list[Any], np.ndarray]:
+    """The frame's placements and body (LOCAL) Jacobians ``(T, 6, nv)`` at the configurations
+    ``q``: what a body-convention candidate needs, whatever its target."""
+    task = context.library[name]
+    assert isinstance(task, FramePositionTask)
+    model = context.robot.model
+    data = model.createData()
+    frame = model.getFrameId(task.frame)
+    poses, jacobians = [], np.zeros((len(q), 6, model.nv))
+    for i, configuration in enumerate(q):
+        pin.computeJointJacobians(model, data, configuration)
+        pin.updateFramePlacements(model, data)
+        poses.append(data.oMf[frame].copy())
+        jacobians[i] = pin.getFrameJacobian(model, data, frame, pin.LOCAL)
+    return poses, jacobians
+
+
+def _body_regressors(
+    kinematics: tuple[list[Any], np.ndarray],
+    null: np.ndarray,
+    qdot: np.ndarray,
+    target: np.ndarray,
+) -> np.ndarray:
+    """``(T, k, 5)`` the columns of (w, a, b = a p*) for a frame position whose error is the
+    translation of pink's body-frame log₆(T*⁻¹T) to the pose T* = (R₀, p*), R₀ the frame's
+    orientation at the window's first frame: e = −V⁻¹(θ)R₀ᵀ(p − p*), linear in p* as
+    e = c + M p*; its Jacobian −[Jlog₆(T*⁻¹T) J_b]₀:₃ depends on p* too, and is taken at
+    ``target`` (:func:`_refined_targets` moves it)."""
+    poses, local = kinematics
+    pose = pin.SE3(poses[0].rotation.copy(), np.asarray(target, float))
+    columns = np.zeros((len(poses), null.shape[2], 5))
+    for i, placement in enumerate(poses):
+        relative = pose.actInv(placement)
+        jacobian = -(pin.Jlog6(relative) @ local[i])[:3]
+        rotation = relative.rotation
+        # M: e is linear in p* with slope V⁻¹(θ) R₀ᵀ (log₆'s translation part is linear)
+        slope = (
+            np.column_stack([pin.log6(pin.SE3(rotation, axis)).linear for axis in np.eye(3)])
+            @ pose.rotation.T
+        )
+        error = -pin.log6(relative).linear
+        projected = null[i].T @ jacobian.T  # NᵀJᵀ (k, 3)
+        columns[i, :, 0] = projected @ (jacobian @ qdot[i])
+        columns[i, :, 1] = projected @ (error - slope @ target)
+        columns[i, :, 2:] = projected @ slope
+    return columns
 
 
 def _term(block: np.ndarray, coefficients: np.ndarray) -> np.ndarray:
@@ -286,17 +512,22 @@ def _stack(
     fit: _Fit,
     rhs: np.ndarray,
     frames: np.ndarray,
+    velocity: str,
+    conventions: dict[str, str],
 ) -> WeightedStack:
     library = context.library
     dim = library[reference].dim
     reference_gain = float(fit.coefficients[0])
     reference_target = fit.coefficients[1 : 1 + dim] / reference_gain
     tasks = [
-        WeightedTask(reference, library[reference].kind, 1.0, reference_gain, reference_target)
+        WeightedTask(
+            reference, library[reference].kind, 1.0, reference_gain, reference_target, "world"
+        )
     ]
     for i, name in enumerate(chosen):
         w, a, *b = fit.block(i)
-        tasks.append(WeightedTask(name, library[name].kind, float(w), a / w, np.array(b) / a))
+        kind = library[name].kind
+        tasks.append(WeightedTask(name, kind, float(w), a / w, np.array(b) / a, conventions[name]))
     times = context.sweep.times
     return WeightedStack(
         robot=context.robot.source,
@@ -305,4 +536,5 @@ def _stack(
         relative_residual=float(np.sqrt(fit.rss / max(rhs @ rhs, 1e-300))),
         t_start=float(times[frames[0]]),
         t_end=float(times[frames[-1]]),
+        velocity=velocity,
     )

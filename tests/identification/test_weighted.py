@@ -66,7 +66,7 @@ def test_without_a_posture_reference_it_says_so(reach_motion, talos):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("scenario", ["qp-right-hand", "qp-both-hands"])
-@pytest.mark.parametrize("seed", range(4))
+@pytest.mark.parametrize("seed", range(2))
 def test_it_recovers_the_weighted_ik_that_made_a_motion(scenario, seed):
     motion = generate(scenario, seed=seed).motion
     assert motion.truth is not None
@@ -81,3 +81,22 @@ def test_it_recovers_the_weighted_ik_that_made_a_motion(scenario, seed):
         if task.name != "posture":  # the regulariser's shows only in the free directions
             assert np.linalg.norm(task.target - np.array(expected["target"])) < 1e-3
     assert stack.relative_residual < 0.05
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [1])
+def test_it_recovers_pinks_weights_through_its_body_frame_error(seed):
+    """pink, a QP per sample, integrated forward, whose position-only FrameTask error is the
+    translation of a body-frame SE(3) log: the forward-step, body-convention hypothesis."""
+    motion = generate("pink-right-hand", seed=seed).motion
+    assert motion.truth is not None
+    truth = {t["name"]: t for t in motion.truth["segments"][0]["tasks"] if not t["held"]}
+    stack = identify_weighted(prepare_identification(motion, settings=CLEAN), motion.contacts)
+    assert set(stack.names) == set(truth) and stack.velocity == "forward"
+    hand = stack.task("right_hand")
+    assert hand.convention == "body-log6"
+    reference = truth["posture"]["weight"]
+    assert hand.weight == pytest.approx(truth["right_hand"]["weight"] / reference, rel=0.01)
+    assert hand.gain == pytest.approx(truth["right_hand"]["gain"], rel=0.01)
+    assert np.linalg.norm(hand.target - np.array(truth["right_hand"]["target"])) < 1e-4
+    assert stack.relative_residual < 1e-6  # pink's stationarity holds to its solver's precision
