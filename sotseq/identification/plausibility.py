@@ -25,6 +25,8 @@ The ranges are physical, not tuned to a scenario:
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import pinocchio as pin
 
@@ -37,11 +39,13 @@ POSTURE_MARGIN = 0.05  # [rad] a posture reference this far outside its joint's 
 POINT_KINDS = ("frame_position", "com", "frame_pose", "relative_position")  # target[:3] [m]
 
 
+@functools.cache  # robots are shared (load_robot caches them) and compared by identity
 def robot_span(robot: RobotModel) -> float:
-    """[m] the farthest frame from the root in the robot's reference posture."""
-    data = robot.model.createData()
+    """[m] the farthest frame from the root in the robot's reference posture (the root: the
+    free flyer's origin, or the world's for a fixed base)."""
+    data = robot.create_data()
     pin.framesForwardKinematics(robot.model, data, robot.reference_posture)
-    root = data.oMi[1].translation if robot.model.njoints > 1 else np.zeros(3)
+    root = data.oMi[1].translation if robot.has_free_flyer else np.zeros(3)
     distances = [np.linalg.norm(frame.translation - root) for frame in data.oMf]
     return float(max(distances, default=0.0)) or 1.0
 

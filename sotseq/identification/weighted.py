@@ -54,6 +54,7 @@ from scipy.optimize import least_squares, lsq_linear
 from sotseq.errors import IdentificationError
 from sotseq.identification.context import IdentificationContext
 from sotseq.tasks import FramePositionTask, Task
+from sotseq.tasks.task import KinematicState
 
 REFERENCE = "posture"  # the candidate whose weight the others are relative to
 LIMIT_TOLERANCE = 1e-4  # [rad] a joint this close to a position limit sits at it
@@ -135,8 +136,8 @@ def identify_weighted(
     """The weighted IK behind frames ``[start, stop)`` of a prepared context.
 
     The hypotheses of :data:`HYPOTHESES` — how the controller's q̇ relates to the samples,
-    and which error its frame-position tasks use — are fitted in turn (the body-frame ones
-    only if no world-error one leaves at most :data:`EXPLAINED_RESIDUAL`), and the one
+    and which error its frame-position tasks use — are fitted in turn (a body-frame one
+    only while none so far leaves at most :data:`EXPLAINED_RESIDUAL`), and the one
     leaving the smallest relative residual is returned (it says which it is).
 
     Raises:
@@ -159,16 +160,19 @@ def identify_weighted(
     ]
     # the velocity estimate's errors are correlated over its filter window: one sample each
     samples = max(round((stop - start) / max(context.velocity.window, 1)), 2)
+    body = [name for name in candidates if isinstance(library[name], FramePositionTask)]
+    kinematics: dict[str, tuple[list[Any], np.ndarray]] = {}
     stacks: list[WeightedStack] = []
     for velocity, convention in HYPOTHESES:  # the cheap ones first
-        if (
-            stacks
-            and convention == "body"
-            and min(stacks, key=_residual).relative_residual <= EXPLAINED_RESIDUAL
-        ):
-            break  # explained with world errors: no target search
+        if convention == "body":
+            if min(stacks, key=_residual).relative_residual <= EXPLAINED_RESIDUAL:
+                break  # explained with world errors: no target search
+            kinematics = kinematics or _frame_kinematics(context, body, frames)
+        frames_used = kinematics if convention == "body" else {}
         stacks.append(
-            _hypothesis(context, reference, candidates, frames, null, samples, velocity, convention)
+            _hypothesis(
+                context, reference, candidates, frames, null, samples, velocity, frames_used
+            )
         )
     return min(stacks, key=_residual)
 
@@ -185,28 +189,20 @@ def _hypothesis(
     null: np.ndarray,
     samples: int,
     velocity: str,
-    convention: str,
+    kinematics: dict[str, tuple[list[Any], np.ndarray]],
 ) -> WeightedStack:
-    """The stack under one hypothesis: its velocity, its frame tasks' error convention."""
+    """The stack under one hypothesis: its velocity, and the frame positions fitted with the
+    body-frame error (those of ``kinematics``; none: every error is the world one)."""
     qdot = _velocity(context, frames, velocity)
-    q = context.motion.q[frames] if velocity == "forward" else context.velocity.q[frames]
-    body = {
-        name
-        for name in candidates
-        if convention == "body" and isinstance(context.library[name], FramePositionTask)
-    }
+    body = set(kinematics)
     base = _regressors(context, reference, frames, null, qdot)
     damping = np.einsum("tvk,tv->tk", null, qdot)[..., None]  # Nᵀ q̇: δ's column
     rhs = -base[:, :, 0].ravel()  # the reference's w = 1 term
     fixed = [base[:, :, 1:], damping]
     world = {name: _regressors(context, name, frames, null, qdot) for name in candidates}
-    # body targets: from where each frame ends, by fixed-point rounds over the fit of every
-    # candidate (their Jacobians move with the target; an elimination on a first guess would
-    # drop a true task whose Jacobian is still wrong)
     # body targets: each refined alone with the regulariser, from where its frame ends; the
     # chosen ones refined together after the elimination (their Jacobians move with them)
     targets = {name: _final_position(context, name, frames) for name in body}
-    kinematics = {name: _frame_kinematics(context, name, q) for name in body}
 
     def blocks_at(names: list[str], trial: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         return _blocks(names, kinematics, world, null, qdot, {**targets, **trial})
@@ -310,22 +306,22 @@ def _final_position(context: IdentificationContext, name: str, frames: np.ndarra
 
 
 def _frame_kinematics(
-    context: IdentificationContext, name: str, q: np.ndarray
-) -> tuple[list[Any], np.ndarray]:
-    """The frame's placements and body (LOCAL) Jacobians ``(T, 6, nv)`` at the configurations
-    ``q``: what a body-convention candidate needs, whatever its target."""
-    task = context.library[name]
-    assert isinstance(task, FramePositionTask)
-    model = context.robot.model
-    data = model.createData()
-    frame = model.getFrameId(task.frame)
-    poses, jacobians = [], np.zeros((len(q), 6, model.nv))
-    for i, configuration in enumerate(q):
-        pin.computeJointJacobians(model, data, configuration)
-        pin.updateFramePlacements(model, data)
-        poses.append(data.oMf[frame].copy())
-        jacobians[i] = pin.getFrameJacobian(model, data, frame, pin.LOCAL)
-    return poses, jacobians
+    context: IdentificationContext, names: list[str], frames: np.ndarray
+) -> dict[str, tuple[list[Any], np.ndarray]]:
+    """Each frame position's placements and body (LOCAL) Jacobians ``(T, 6, nv)`` at the
+    sweep's configurations of ``frames``: what its body-frame error needs, whatever its target
+    (the sweep keeps the world-aligned linear rows only; one state update serves them all)."""
+    state = KinematicState(context.robot)
+    tasks = [context.library[name] for name in names]
+    poses: dict[str, list[Any]] = {name: [] for name in names}
+    jacobians = {name: np.zeros((frames.size, 6, context.robot.nv)) for name in names}
+    for i, q in enumerate(context.velocity.q[frames]):
+        state.update(q)
+        for task in tasks:
+            assert isinstance(task, FramePositionTask)
+            poses[task.name].append(task.placement(state).copy())
+            jacobians[task.name][i] = task.frame_jacobian(state, pin.LOCAL)
+    return {name: (poses[name], jacobians[name]) for name in names}
 
 
 def _body_regressors(

@@ -19,7 +19,6 @@ from sotseq.identification.plausibility import (
 )
 from sotseq.motion import make_motion
 from sotseq.robots.candidates import load_candidates
-from sotseq.simulation.scenarios import generate
 
 DT = 0.005
 
@@ -92,8 +91,8 @@ def test_posture_references_outside_the_limits_are_flagged_joint_by_joint(talos,
     assert task.joints[2] in found["target[2]"]
 
 
-def test_the_stack_document_writes_null_with_the_reason(talos):
-    stack = identify_stack(_reach())
+def test_the_stack_document_writes_null_with_the_reason(reach_motion):
+    stack = identify_stack(reach_motion)
     reasons = {"gain": "a reason", "target[1]": "another"}
     first = replace(stack.tasks[0], unidentifiable=reasons)
     document = stack_to_json(replace(stack, tasks=(first, *stack.tasks[1:])))
@@ -102,10 +101,6 @@ def test_the_stack_document_writes_null_with_the_reason(talos):
     assert written["gain"] is None and written["unidentifiable"] == reasons
     assert written["target"][1] is None
     assert written["target"][0] == pytest.approx(first.target[0])
-
-
-def _reach():
-    return generate("reach-task", seed=0).motion
 
 
 def _unexplained_motion(talos):
@@ -128,8 +123,8 @@ def test_a_motion_no_task_model_fits_is_not_explained(talos):
     assert document["near_misses"], "it names the candidates that came closest"
 
 
-def test_an_explained_stack_keeps_its_tasks(talos):
-    stack = identify_stack(_reach())
+def test_an_explained_stack_keeps_its_tasks(reach_motion):
+    stack = identify_stack(reach_motion)
     document = stack_to_json(stack)
     assert stack.explained and document["verdict"] == "explained"
     assert [t["name"] for t in document["tasks"]] == stack.names and document["closest"] == []
