@@ -26,7 +26,16 @@ from service.errors import install_error_handlers
 from service.jobs import JobStore
 from service.middleware import RequestIds, StrictBody
 from service.responses import FiniteJSONResponse
-from service.routers import health, identification, mocap, models, robots, segmentation, stream
+from service.routers import (
+    bags,
+    health,
+    identification,
+    mocap,
+    models,
+    robots,
+    segmentation,
+    stream,
+)
 from service.settings import ServiceSettings
 from sotseq import __version__
 
@@ -62,11 +71,12 @@ def create_app(settings: ServiceSettings | None = None) -> FastAPI:
     # BLAS threads gain nothing on identification's small matrices (measured: same wall time,
     # twice the CPU), and steal the cores other requests and workers need. (Process-wide.)
     threadpool_limits(limits=settings.blas_threads, user_api="blas")
-    app.add_middleware(StrictBody, limit=settings.max_body_bytes)
+    uploads = frozenset({f"/v1{bags.UPLOAD_PATH}"})  # bodies read as bytes (a ROS bag)
+    app.add_middleware(StrictBody, limit=settings.max_body_bytes, upload_paths=uploads)
     app.add_middleware(RequestIds)  # added last: the outermost, around everything else
     install_error_handlers(app)
     app.include_router(health.router)
-    for resource in (robots, identification, segmentation, mocap, models, stream):
+    for resource in (robots, identification, segmentation, mocap, bags, models, stream):
         app.include_router(resource.router, prefix="/v1")
     return app
 

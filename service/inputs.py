@@ -3,13 +3,18 @@ the memory estimate of computing on them (:func:`service.compute.identification_
 
 from __future__ import annotations
 
+import tempfile
+from pathlib import Path
 from typing import Any
 
 from service.compute import identification_bytes
 from service.dependencies import robot_named
 from service.schemas import BvhIn
+from sotseq.errors import BagError
 from sotseq.human.bvh import Recording, parse_bvh
 from sotseq.human.retarget import SkeletonMap, skeleton_map_named
+from sotseq.io.bags import BagImport, BagOptions, bag_suffix_of
+from sotseq.io.files import parse_json
 from sotseq.io.motion_files import motion_from_json
 from sotseq.motion import Motion
 from sotseq.robots.candidates import CandidateLibrary, load_candidates
@@ -49,3 +54,37 @@ def recording_estimate(recording: Recording) -> int:
     human = load_robot("human")
     rows = sum(task.dim for task in load_candidates(human))
     return identification_bytes(int(recording.positions.shape[0]), human.nv, rows)
+
+
+UPLOADED_BAG = "the uploaded bag"
+
+
+def joint_map_of(text: str | None) -> dict[str, str] | None:
+    """The joint map a request carries as JSON text (never a path: the service reads no file
+    a client names)."""
+    if text is None:
+        return None
+    document = parse_json(text, "the joint_map parameter", BagError)
+    if not isinstance(document, dict):
+        raise BagError('joint_map must be a JSON object {"bag joint name": "model joint name"}')
+    return document
+
+
+def bag_of(
+    data: bytes | bytearray, options: BagOptions, robot: str | None, max_frames: int
+) -> BagImport:
+    """The motion of an uploaded bag, a single file — a ROS 1 bag, an MCAP file, or a ROS 2
+    SQLite file (the ``.db3`` of a bag folder) — written to a temporary file, read, deleted.
+    ``robot`` must be a registry robot (None: guessed from the joint names)."""
+    if robot is not None:
+        robot_named(robot)
+    suffix = bag_suffix_of(bytes(data[:16]))
+    if suffix is None:
+        raise BagError(
+            "the upload is not a ROS bag: send a ROS 1 .bag, an .mcap file, or the .db3 file of "
+            "a ROS 2 SQLite bag"
+        )
+    with tempfile.TemporaryDirectory(prefix="sotseq-bag-") as folder:
+        path = Path(folder) / f"upload{suffix}"
+        path.write_bytes(data)
+        return options.read(path, robot=robot, max_frames=max_frames, source=UPLOADED_BAG)

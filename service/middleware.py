@@ -3,11 +3,12 @@
 :class:`RequestIds` (outermost) gives every HTTP request an id, sent back in the
 ``X-Request-ID`` header; an exception no handler turned into an answer is logged with that id
 and answered as a JSON 500 carrying it. :class:`StrictBody` reads each request body as it
-arrives, within the size limit, into its document (:mod:`sotseq.io.json_stream`), and refuses
-what no route could read: a body that is not JSON, not UTF-8, has ``NaN``/``Infinity`` or
-numbers beyond a double, integers of more than 18 digits, nests too deeply or holds too many
-values — so validation errors never carry an unrenderable value, nothing recursive meets a
-deep document, and a body costs about its numbers' float64 arrays, not Python objects.
+arrives, within the size limit, into its document (:mod:`sotseq.io.json_stream`) — or, on the
+upload paths it is given (a ROS bag), into its bytes — and refuses what no route could read:
+a body that is not JSON, not UTF-8, has ``NaN``/``Infinity`` or numbers beyond a double,
+integers of more than 18 digits, nests too deeply or holds too many values — so validation
+errors never carry an unrenderable value, nothing recursive meets a deep document, and a body
+costs about its numbers' float64 arrays, not Python objects.
 :class:`ParsedBodyRoute` hands that document to FastAPI.
 """
 
@@ -32,6 +33,8 @@ logger = logging.getLogger(__name__)
 
 REQUEST_ID_HEADER = "X-Request-ID"
 DOCUMENT_KEY = "json_document"  # where StrictBody leaves the body's document in the state
+UPLOAD_KEY = "uploaded_bytes"  # where it leaves an upload path's bytes
+UPLOAD_TYPE = "application/octet-stream"
 PARSED_BODY = b"{}"  # what ParsedBodyRequest.body() answers once the document is read
 
 
@@ -63,6 +66,15 @@ def is_json(content_type: str | None) -> bool:
     )
 
 
+def is_octet_stream(content_type: str | None) -> bool:
+    """Whether a request's Content-Type is ``application/octet-stream`` (raw bytes)."""
+    if not content_type:
+        return False
+    message = email.message.Message()
+    message["content-type"] = content_type
+    return message.get_content_type() == UPLOAD_TYPE
+
+
 async def _answer(scope: Scope, send: Send, status: int, detail: str, **extra: str) -> None:
     """Send ``{"detail": detail, **extra}`` with ``status`` (the request is not read)."""
     response = FiniteJSONResponse({"detail": detail, **extra}, status_code=status)
@@ -82,10 +94,16 @@ class StrictBody:
     :class:`~sotseq.io.json_stream.JsonStreamReader` reads, chunk by chunk (400 with the
     reason): the bytes are not kept, the document — its ``q`` and ``timestamps`` as numpy
     arrays — goes to the routes in the request's state (:class:`ParsedBodyRequest`).
+
+    On the ``upload_paths`` (uploads of files, a ROS bag) the body is instead
+    ``application/octet-stream`` (415 for another type) and its bytes, within the same limit,
+    go to the route in the request's state (``UPLOAD_KEY``).
     """
 
-    def __init__(self, app: ASGIApp, limit: int) -> None:
-        self.app, self.limit = app, limit
+    def __init__(
+        self, app: ASGIApp, limit: int, upload_paths: frozenset[str] = frozenset()
+    ) -> None:
+        self.app, self.limit, self.upload_paths = app, limit, upload_paths
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "http":
@@ -105,6 +123,7 @@ class StrictBody:
                 return
         raw_type = headers.get(b"content-type")
         content_type = raw_type.decode("latin-1") if raw_type is not None else None
+        upload = bytearray() if scope.get("path") in self.upload_paths else None
         reader = JsonStreamReader("the request body", BodyError)
         received = 0
         try:
@@ -113,7 +132,11 @@ class StrictBody:
                 if message["type"] == "http.disconnect":
                     return
                 chunk = message.get("body", b"")
-                if chunk and not received and not is_json(content_type):
+                if chunk and not received and upload is not None:
+                    if not is_octet_stream(content_type):
+                        await _answer(scope, send, 415, _upload_type_error(content_type))
+                        return
+                elif chunk and not received and not is_json(content_type):
                     await _answer(
                         scope,
                         send,
@@ -128,16 +151,20 @@ class StrictBody:
                 if received > self.limit:
                     await _answer(scope, send, 413, f"body over the limit of {self.limit} bytes")
                     return
-                if chunk:
+                if chunk and upload is not None:
+                    upload.extend(chunk)
+                elif chunk:
                     reader.feed(chunk)
                 if not message.get("more_body", False):
                     break
-            if received:
+            if received and upload is not None:
+                scope.setdefault("state", {})[UPLOAD_KEY] = upload  # not copied
+            elif received:
                 scope.setdefault("state", {})[DOCUMENT_KEY] = reader.close()
         except BodyError as exc:
             await _answer(scope, send, 400, one_line(str(exc)))
             return
-        del reader
+        del reader, upload
         replayed = False
 
         async def replay() -> Message:
@@ -148,6 +175,13 @@ class StrictBody:
             return await receive()  # later calls wait for the disconnect, as before
 
         await self.app(scope, replay, send)
+
+
+def _upload_type_error(content_type: str | None) -> str:
+    return one_line(
+        f"uploads are {UPLOAD_TYPE} (curl: -H 'Content-Type: {UPLOAD_TYPE}' --data-binary "
+        f"@FILE), not {content_type!r}"
+    )
 
 
 class ParsedBodyRequest(Request):

@@ -79,6 +79,25 @@ class MotionFileError(MotionError):
     """A motion file cannot be read or written (format, missing fields, corrupt content)."""
 
 
+class BagError(MotionFileError):
+    """A ROS bag cannot be read into a motion: unreadable or corrupt, a bad topic, bad stamps,
+    joints that do not fit the model."""
+
+
+class BagTopicError(BagError):
+    """The topic asked for is absent from the bag, or carries another message type.
+
+    Attributes:
+        topic: the topic asked for.
+        topics: every topic of the bag and its message type.
+    """
+
+    def __init__(self, message: str, topic: str, topics: dict[str, str]) -> None:
+        self.topic = topic
+        self.topics = dict(topics)
+        super().__init__(message)
+
+
 class ControllerError(SotseqError):
     """The stack-of-tasks controller was given an inconsistent stack or schedule."""
 

@@ -7,6 +7,8 @@ handlers; :func:`build_parser` composes them in the order ``sotseq --help`` list
 - :mod:`~sotseq.cli.identification`: ``identify``, ``projection``, ``evaluate``
 - :mod:`~sotseq.cli.sequences`: ``train``, ``segment``
 - :mod:`~sotseq.cli.human`: ``import-bvh``, ``actions``
+- :mod:`~sotseq.cli.bags`: ``import-bag``
+- :mod:`~sotseq.cli.batch`: ``batch``
 - :mod:`~sotseq.cli.service`: ``serve``
 
 Library errors (:class:`~sotseq.errors.SotseqError`), unreadable or unwritable files
@@ -22,13 +24,13 @@ import sys
 from collections.abc import Sequence
 
 from sotseq import __version__
-from sotseq.cli import human, identification, sequences, service, simulation
+from sotseq.cli import bags, batch, human, identification, sequences, service, simulation
 from sotseq.cli.options import OneLineParser
 from sotseq.errors import SotseqError
 
 EXIT_ERROR = 2  # bad input, settings or files
 EXIT_INTERNAL = 70  # EX_SOFTWARE: a defect of ours
-COMMAND_GROUPS = (simulation, identification, sequences, human, service)
+COMMAND_GROUPS = (simulation, identification, sequences, human, bags, batch, service)
 
 
 def build_parser() -> argparse.ArgumentParser:

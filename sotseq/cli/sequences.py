@@ -9,7 +9,16 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from sotseq.cli.options import SEED, STATES, add_robot_override, split_names
+from sotseq.cli.options import (
+    SEED,
+    STATES,
+    add_bag_options,
+    add_engine_options,
+    add_robot_override,
+    bag_options,
+    open_engine_of,
+    split_names,
+)
 from sotseq.cli.output import (
     console,
     format_vector,
@@ -46,11 +55,13 @@ def add_commands(commands: argparse._SubParsersAction[argparse.ArgumentParser]) 
     train.add_argument("--effectors", default=None, help="comma-separated candidate names")
     train.add_argument("--seed", type=SEED, default=0)
     train.add_argument("-o", "--output", required=True, help="model file (models/NAME.json)")
+    add_engine_options(train)
     train.set_defaults(run=_cmd_train)
 
     segment = commands.add_parser("segment", help="segment a motion into labelled stacks")
-    segment.add_argument("motion")
+    segment.add_argument("motion", help="motion file or ROS bag")
     add_robot_override(segment)
+    add_bag_options(segment)
     segment.add_argument("--model", default=DEFAULT_MODEL, help="model name or file")
     segment.add_argument("-o", "--output", default=None, help="segments JSON file")
     segment.add_argument("--plot", default=None, help="timeline figure")
@@ -67,7 +78,10 @@ def _cmd_train(args: argparse.Namespace) -> int:
     if not args.labels and args.states is None:
         raise SotseqError("unlabelled training needs --states N")
     motions = [read_motion(path) for path in args.demos]
-    with progress_bar("segmenting demonstrations", total=len(motions)) as update:
+    with (
+        open_engine_of(args) as engine,
+        progress_bar("segmenting demonstrations", total=len(motions)) as update,
+    ):
         model = train_model(
             motions,
             output.stem,
@@ -76,6 +90,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
             effectors=split_names(args.effectors) or list(DEFAULT_EFFECTORS),
             seed=args.seed,
             progress=update,
+            engine=engine,
         )
     model.save(output)
     console.print(
@@ -88,7 +103,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
 
 def _cmd_segment(args: argparse.Namespace) -> int:
     model = load_model(resolve_model(args.model))
-    motion = read_motion(args.motion, robot=args.robot)
+    motion = read_motion(args.motion, robot=args.robot, bag=bag_options(args))
     context = prepare_identification(motion)
     segmentation = model.segment(motion, context)
     table = new_table(

@@ -12,6 +12,9 @@ CSV:
     ``# robot: NAME`` and optional ``# contacts: a,b`` comment lines, then a header row
     ``time,<columns>`` and one row per frame. Columns are joint names; the free-flyer root, if
     present, is ``root_x, root_y, root_z, root_qx, root_qy, root_qz, root_qw``.
+ROS bags (read only):
+    a ``.bag``, ``.mcap`` or ``.db3`` file, or a ROS 2 bag folder: its ``/joint_states`` topic
+    (or the :class:`~sotseq.io.bags.BagOptions` given), read by :func:`sotseq.io.bags.read_bag`.
 
 Every reader ends in :func:`sotseq.motion.make_motion`, so files get the same validation as any
 other input. Writers are atomic.
@@ -31,6 +34,7 @@ import numpy as np
 
 from sotseq.errors import MotionFileError
 from sotseq.io.atomic import atomic_write
+from sotseq.io.bags import BAG_SUFFIXES, BagOptions, is_bag
 from sotseq.io.files import MAX_MOTION_FILE_BYTES, decode_text, parse_json, read_bounded
 from sotseq.io.json_stream import load_json_stream
 from sotseq.motion import MOTION_SCHEMA, Motion, make_motion
@@ -230,10 +234,24 @@ def write_motion(motion: Motion, path: str | os.PathLike[str]) -> Path:
 
 
 def read_motion(
-    path: str | os.PathLike[str], robot: str | None = None, max_frames: int | None = None
+    path: str | os.PathLike[str],
+    robot: str | None = None,
+    max_frames: int | None = None,
+    bag: BagOptions | None = None,
 ) -> Motion:
-    """Read and validate a motion file; ``robot`` overrides the robot the file names."""
+    """Read and validate a motion file or a ROS bag; ``robot`` overrides the robot the file
+    names (a bag names none: by default the robot is guessed from its joint names).
+
+    ``bag``: how to read a ROS bag (default: its ``/joint_states``); refused for other files.
+    """
     path = Path(path)
+    if is_bag(path):
+        return (bag or BagOptions()).read(path, robot=robot, max_frames=max_frames).motion
+    if bag is not None:
+        raise MotionFileError(
+            f"ROS bag options apply to ROS bags ({', '.join(BAG_SUFFIXES)} files or a ROS 2 "
+            f"bag folder), not to {path.name!r}"
+        )
     suffix = _format(path)
     data = read_bounded(path, MAX_MOTION_FILE_BYTES, "motion file", MotionFileError)
     if suffix == ".npz":

@@ -7,6 +7,7 @@ gaze direction [rad], orientations [rad]), relative gain errors and the replay's
 
 from __future__ import annotations
 
+import functools
 import logging
 import time
 from collections.abc import Callable, Sequence
@@ -15,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from sotseq.engine import Engine, SerialEngine
 from sotseq.errors import SotseqError
 from sotseq.identification import IdentificationSettings, Stack, identify_stack
 from sotseq.identification.replay import REPLAYABLE, replay_stack
@@ -191,26 +193,41 @@ def evaluate_identification(
     settings: IdentificationSettings | None = None,
     replay: bool = True,
     progress: Callable[[int], None] | None = None,
+    engine: Engine | None = None,
 ) -> EvaluationReport:
-    """Generate ``count`` seeded motions of ``scenario``, identify each, compare with truth."""
-    results = []
-    for i in range(count):
-        seed = first_seed + i
-        motion = generate(scenario, seed=seed, noise=noise).motion
-        start = time.perf_counter()
-        stack = identify_stack(motion, settings=settings)
-        seconds = time.perf_counter() - start
-        feature_rms = joint_rms = float("nan")
-        if replay and stack.tasks and all(t.model in REPLAYABLE for t in stack.tasks):
-            replayed = replay_stack(stack, motion)
-            feature_rms = max(replayed.feature_rms.values())
-            joint_rms = replayed.joint_rms
-        assert motion.truth is not None
-        results.append(compare(stack, motion.truth, seed, feature_rms, joint_rms, seconds))
-        logger.info("%s seed %d: %s", scenario, seed, stack.names)
-        if progress is not None:
-            progress(i + 1)
+    """Generate ``count`` seeded motions of ``scenario``, identify each, compare with truth.
+
+    ``progress`` is called with the number of motions evaluated so far; ``engine`` runs them
+    (default: here, one after another; :mod:`sotseq.engine`), with the same figures.
+    """
+    evaluate = functools.partial(
+        evaluate_seed, scenario=scenario, noise=noise, settings=settings, replay=replay
+    )
+    seeds = list(range(first_seed, first_seed + count))
+    results = (engine or SerialEngine()).map(evaluate, seeds, progress=progress)
     return EvaluationReport(scenario=scenario, noise=noise, results=tuple(results))
+
+
+def evaluate_seed(
+    seed: int,
+    scenario: str,
+    noise: float = 1e-3,
+    settings: IdentificationSettings | None = None,
+    replay: bool = True,
+) -> MotionResult:
+    """Generate the motion ``seed`` of ``scenario``, identify it and compare with its truth."""
+    motion = generate(scenario, seed=seed, noise=noise).motion
+    start = time.perf_counter()
+    stack = identify_stack(motion, settings=settings)
+    seconds = time.perf_counter() - start
+    feature_rms = joint_rms = float("nan")
+    if replay and stack.tasks and all(t.model in REPLAYABLE for t in stack.tasks):
+        replayed = replay_stack(stack, motion)
+        feature_rms = max(replayed.feature_rms.values())
+        joint_rms = replayed.joint_rms
+    assert motion.truth is not None
+    logger.info("%s seed %d: %s", scenario, seed, stack.names)
+    return compare(stack, motion.truth, seed, feature_rms, joint_rms, seconds)
 
 
 def truth_frame_labels(

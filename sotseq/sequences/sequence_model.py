@@ -22,6 +22,7 @@ written atomically and validated on load; never pickles.
 
 from __future__ import annotations
 
+import functools
 import itertools
 import json
 import logging
@@ -38,6 +39,7 @@ from hmmlearn.hmm import GaussianHMM
 from scipy.special import logsumexp
 
 from sotseq.data import DATA_DIR
+from sotseq.engine import Engine, SerialEngine
 from sotseq.errors import MotionError, SotseqError
 from sotseq.identification import IdentificationContext
 from sotseq.io.atomic import atomic_write
@@ -662,6 +664,17 @@ def check_training_inputs(
             )
 
 
+def segment_demonstration(motion: Motion, effectors: Sequence[str]) -> Segmentation:
+    """:func:`segment_motion` for a training: without the velocity estimate and kinematics
+    sweep the stacks refer to (tens of MB per motion, which a training does not read and a
+    Dask worker would send back)."""
+    segmentation = segment_motion(motion, effectors=effectors)
+    light = tuple(
+        replace(s, stack=replace(s.stack, velocity=None, sweep=None)) for s in segmentation.segments
+    )
+    return replace(segmentation, segments=light)
+
+
 def train_model(
     motions: Sequence[Motion],
     name: str,
@@ -670,6 +683,7 @@ def train_model(
     effectors: Sequence[str] = DEFAULT_EFFECTORS,
     seed: int = 0,
     progress: Callable[[int], None] | None = None,
+    engine: Engine | None = None,
 ) -> SequenceModel:
     """Segment demonstrations and train a sequence model on them (what ``sotseq train`` does).
 
@@ -680,6 +694,8 @@ def train_model(
             ``states`` states.
         effectors: candidate names whose targets make the segment features.
         progress: called with the number of motions segmented so far.
+        engine: where the demonstrations are segmented (default: here, one after another;
+            :mod:`sotseq.engine`); the model is the same.
 
     Raises:
         SotseqError: what :func:`check_training_inputs` finds (checked first), or fewer
@@ -688,15 +704,13 @@ def train_model(
     from sotseq import __version__
 
     check_training_inputs(motions, name, labelled, states, effectors)
-    segmentations, labels = [], []
-    for i, motion in enumerate(motions):
-        segmentation = segment_motion(motion, effectors=effectors)
-        if labelled:
+    segment = functools.partial(segment_demonstration, effectors=tuple(effectors))
+    segmentations = (engine or SerialEngine()).map(segment, list(motions), progress=progress)
+    labels = []
+    if labelled:
+        for motion, segmentation in zip(motions, segmentations, strict=True):
             assert motion.truth is not None  # checked
             labels.append(truth_labels(segmentation, motion.truth))
-        segmentations.append(segmentation)
-        if progress is not None:
-            progress(i + 1)
     metadata = {
         "name": name,
         "demonstrations": len(motions),
