@@ -28,8 +28,7 @@ mkdir -p "$out"
 "$venv/bin/sotseq" segment "$out/boxing.npz" -o "$out/boxing.segments.json" \
     --plot "$out/boxing.timeline.png"
 # real human motion capture, when the workplace's clips are here (CC BY-NC: not shipped)
-mocap="${SOTSEQ_MOCAP:-../shared/data/mocap}"
-[ -d "$mocap" ] || mocap=/work/shared/data/mocap
+mocap="${SOTSEQ_MOCAP:-../shared/data/mocap}"  # beside the checkout
 if [ -d "$mocap" ]; then
     mkdir -p "$out/human"
     reach="$mocap/dataset-2_raise-up-right-hand_normal_001.bvh"
@@ -37,10 +36,18 @@ if [ -d "$mocap" ]; then
         --report "$out/human/reach.retargeting.json"
     "$venv/bin/sotseq" actions "$out/human/reach.npz" -o "$out/human/reach.actions.json" \
         --plot "$out/human/reach.timeline.png" --fit-plot "$out/human/reach.fit.png"
+    # the stack view of human motion: the reach, and the first right punch
+    "$venv/bin/sotseq" identify "$out/human/reach.npz" --mocap --contacts left_foot,right_foot \
+        --stop 0.7 -o "$out/human/reach.stack.json" --plot "$out/human/reach.stack.png"
+    "$venv/bin/sotseq" import-bvh "$mocap/dataset-1_punch_normal_002.bvh" -o "$out/human/punch.npz"
+    "$venv/bin/sotseq" identify "$out/human/punch.npz" --mocap --contacts right_foot \
+        --start 1.23 --stop 2.20 -o "$out/human/punch.stack.json" --plot "$out/human/punch.stack.png"
     for clip in dataset-1_punch_normal_001 dataset-1_punch_normal_002 dataset-2_walk_normal_001; do
         "$venv/bin/sotseq" actions "$mocap/$clip.bvh" -o "$out/human/$clip.actions.json" \
             --plot "$out/human/$clip.timeline.png"
     done
+    # every labelled clip, scored against the folder's labels.json
+    "$venv/bin/sotseq" evaluate --mocap "$mocap" --json "$out/human/labels.score.json"
 else
     echo "no motion-capture clips in $mocap (set SOTSEQ_MOCAP): human step skipped"
 fi

@@ -32,16 +32,11 @@ def reach_motion():
 
 def _mocap_folder() -> Path:
     """The real motion-capture clips, which the project may read but not ship (CC BY-NC):
-    ``$SOTSEQ_MOCAP``, else the workplace's ``shared/data/mocap`` beside the checkout, else
-    ``/work/shared/data/mocap``. Tests that need them skip when none exists."""
-    for folder in (
-        os.environ.get("SOTSEQ_MOCAP"),
-        Path(__file__).resolve().parents[2] / "shared" / "data" / "mocap",
-        "/work/shared/data/mocap",
-    ):
-        if folder and Path(folder).is_dir():
-            return Path(folder)
-    return Path("/work/shared/data/mocap")
+    ``$SOTSEQ_MOCAP``, else the workplace's ``shared/data/mocap`` beside the checkout. Tests
+    that need them skip when it does not exist."""
+    if os.environ.get("SOTSEQ_MOCAP"):
+        return Path(os.environ["SOTSEQ_MOCAP"])
+    return Path(__file__).resolve().parents[2] / "shared" / "data" / "mocap"
 
 
 MOCAP = _mocap_folder()

@@ -11,9 +11,18 @@ from pathlib import Path
 
 from rich.table import Table
 
-from sotseq.cli.output import console, format_vector, new_table, print_written, write_json
+from sotseq.cli.options import add_bag_options, bag_options
+from sotseq.cli.output import (
+    console,
+    format_vector,
+    new_table,
+    print_written,
+    progress_bar,
+    write_json,
+)
 from sotseq.errors import SotseqError
 from sotseq.human.actions import (
+    FEET,
     ActionReport,
     PointTrajectories,
     actions_to_json,
@@ -22,6 +31,7 @@ from sotseq.human.actions import (
     trajectories_from_context,
 )
 from sotseq.human.bvh import Recording, read_bvh
+from sotseq.human.evaluation import evaluate_actions, read_labelled_folder
 from sotseq.human.retarget import Retargeting, SkeletonMap, resolve_skeleton_map, retarget
 from sotseq.identification import prepare_identification
 from sotseq.io.motion_files import FORMATS as MOTION_FORMATS
@@ -55,8 +65,9 @@ def add_commands(commands: argparse._SubParsersAction[argparse.ArgumentParser]) 
     actions = commands.add_parser(
         "actions", help="movements of a human motion: reaches, punches, walking (BVH or motion)"
     )
-    actions.add_argument("input", help="a .bvh recording or a motion file")
+    actions.add_argument("input", help="a .bvh recording, a motion file or a ROS bag")
     _bvh_options(actions)
+    add_bag_options(actions)
     actions.add_argument(
         "--cartesian", action="store_true", help="use the BVH joints directly, no retargeting"
     )
@@ -139,7 +150,7 @@ def _action_input(args: argparse.Namespace) -> PointTrajectories:
     if Path(args.input).suffix.lower() != ".bvh":
         if args.cartesian:
             raise SotseqError("--cartesian applies to BVH recordings only")
-        context = prepare_identification(read_motion(args.input))
+        context = prepare_identification(read_motion(args.input, bag=bag_options(args)))
         return trajectories_from_context(context, source=str(args.input))
     recording, skeleton = _recording(args.input, args)
     trajectories, result = recording_trajectories(
@@ -166,7 +177,13 @@ def _print_actions(report: ActionReport) -> None:
         )  # fmt: skip
     console.print(table)
     walking = ", ".join(f"{a:.2f}–{b:.2f} s" for a, b in report.locomotion) or "none"
-    console.print(f"walking: {walking}", highlight=False)
+    feet = {foot: sum(s.foot == foot for s in report.steps) for foot in FEET}
+    console.print(
+        f"walking: {walking} (steps: {', '.join(f'{n} {foot}' for foot, n in feet.items())})",
+        highlight=False,
+    )
+    for note in report.notes:
+        console.print(f"note: {note}", highlight=False)
     for label in ("punch", "reach", "lower"):
         for effector, count in report.counts().get(label, {}).items():
             times = ", ".join(
@@ -205,3 +222,33 @@ def _plot_movement_fits(report: ActionReport, trajectories: PointTrajectories, o
             title=f"{m.effector} {m.label} {m.t_start:.2f}–{m.t_end:.2f} s (heading frame)",
         )  # fmt: skip
         print_written(figure)
+
+
+def evaluate_mocap(args: argparse.Namespace) -> int:
+    """``sotseq evaluate --mocap DIR``: ``actions`` on every labelled clip, scored; exit 1 when
+    a clip's labelled figures differ (the table says which)."""
+    folder = Path(args.mocap)
+    labels = read_labelled_folder(folder, args.labels)  # errors before any work
+    with progress_bar(f"{folder}", total=len(labels)) as update:
+        evaluation = evaluate_actions(
+            folder, args.labels, cartesian=args.cartesian, progress=update
+        )
+    table = new_table(
+        f"actions on {folder} ({'joints' if args.cartesian else 'retargeted'}) against labels",
+        ("clip", "punches L/R", "reaches L/R", "walking", "result"),
+    )
+    for score in evaluation.scores:
+        found = score.found
+        table.add_row(
+            score.clip,
+            f"{found['punches']['left']}/{found['punches']['right']}",
+            f"{found['reaches']['left']}/{found['reaches']['right']}",
+            "yes" if found["walking"] else "no",
+            "ok" if score.passed else "; ".join(score.mismatches),
+        )
+    console.print(table)
+    summary = evaluation.summary()
+    console.print(", ".join(f"{key} {value}" for key, value in summary.items()), highlight=False)
+    if args.json:
+        write_json(args.json, evaluation.to_json(), announce=False)
+    return 0 if evaluation.passed == len(evaluation.scores) else 1

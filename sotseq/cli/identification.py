@@ -12,7 +12,19 @@ from pathlib import Path
 
 import numpy as np
 
-from sotseq.cli.options import COUNT, NOISE, SEED, WINDOW, add_robot_override, split_names
+from sotseq.cli.human import evaluate_mocap
+from sotseq.cli.options import (
+    COUNT,
+    NOISE,
+    SEED,
+    WINDOW,
+    add_bag_options,
+    add_engine_options,
+    add_robot_override,
+    bag_options,
+    open_engine_of,
+    split_names,
+)
 from sotseq.cli.output import (
     console,
     format_vector,
@@ -27,6 +39,7 @@ from sotseq.identification import (
     RecognisedTask,
     Stack,
     identify_stack,
+    identify_window,
     prepare_identification,
     projected_motion_norms,
     stack_to_json,
@@ -35,7 +48,12 @@ from sotseq.identification.replay import replay_stack
 from sotseq.io.motion_files import read_motion, write_motion
 from sotseq.motion import Motion
 from sotseq.reports.evaluation import evaluate_identification
-from sotseq.reports.plotting import plot_identification, plot_minimum_jerk, plot_projection_norms
+from sotseq.reports.plotting import (
+    plot_identification,
+    plot_minimum_jerk,
+    plot_projection_norms,
+    window_features,
+)
 from sotseq.robots.candidates import CandidateLibrary, load_candidates
 from sotseq.robots.model import load_robot
 from sotseq.simulation.scenarios import DEFAULT_NOISE, SCENARIOS
@@ -46,12 +64,21 @@ STACK_COLUMNS = ("#", "task", "kind", "frame", "target", "convergence", "R²", "
 def add_commands(commands: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Register ``identify``, ``projection`` and ``evaluate``."""
     identify = commands.add_parser("identify", help="recognise the stack of tasks of a motion")
-    identify.add_argument("motion")
+    identify.add_argument("motion", help="motion file or ROS bag")
     _identification_options(identify)
+    add_bag_options(identify)
     identify.add_argument("--candidates", default=None, help="candidate library file")
     identify.add_argument("-o", "--output", default=None, help="stack JSON file")
     identify.add_argument("--plot", default=None, help="figure of the fits and projections")
     identify.add_argument("--replay", default=None, help="re-simulated motion file (imitation)")
+    identify.add_argument(
+        "--mocap",
+        action="store_true",
+        help="human motion capture: hands and feet as tasks (minimum jerk along the path), "
+        "the CoM as balance, the rest of the body as the posture",
+    )
+    identify.add_argument("--start", type=float, default=None, help="window start [s]")
+    identify.add_argument("--stop", type=float, default=None, help="window end [s]")
     identify.set_defaults(run=_cmd_identify)
 
     projection = commands.add_parser(
@@ -70,6 +97,16 @@ def add_commands(commands: argparse._SubParsersAction[argparse.ArgumentParser]) 
     evaluate.add_argument("--seed", type=SEED, default=0)
     evaluate.add_argument("--no-replay", action="store_true", help="skip the replay check")
     evaluate.add_argument("--json", default=None, help="write the figures as JSON")
+    evaluate.add_argument(
+        "--mocap",
+        default=None,
+        help="score `actions` on a folder of BVH clips against its labels.json instead",
+    )
+    evaluate.add_argument("--labels", default=None, help="with --mocap: the labels file")
+    evaluate.add_argument(
+        "--cartesian", action="store_true", help="with --mocap: the clips' joints, no retargeting"
+    )
+    add_engine_options(evaluate)
     evaluate.set_defaults(run=_cmd_evaluate)
 
 
@@ -82,17 +119,26 @@ def _identification_options(parser: argparse.ArgumentParser) -> None:
 
 
 def _settings(args: argparse.Namespace) -> IdentificationSettings:
-    """The identification settings of the options (ranges checked by their parser types)."""
+    """The identification settings of the options (ranges checked by their parser types);
+    ``identify --mocap`` starts from the motion-capture preset."""
+    if getattr(args, "mocap", False):
+        return IdentificationSettings.for_motion_capture(window=args.window, noise_std=args.noise)
     return IdentificationSettings(window=args.window, noise_std=args.noise)
 
 
 def _cmd_identify(args: argparse.Namespace) -> int:
-    motion = read_motion(args.motion, robot=args.robot)
+    motion = read_motion(args.motion, robot=args.robot, bag=bag_options(args))
     robot = load_robot(motion.robot)
     library = load_candidates(robot, args.candidates)
-    stack = identify_stack(
-        motion, library, contacts=split_names(args.contacts), settings=_settings(args)
-    )
+    contacts = split_names(args.contacts)
+    if args.start is None and args.stop is None:
+        stack = identify_stack(motion, library, contacts=contacts, settings=_settings(args))
+    else:
+        context = prepare_identification(motion, library, _settings(args))
+        start = 0 if args.start is None else round(args.start / motion.dt)
+        stop = None if args.stop is None else min(round(args.stop / motion.dt) + 1, motion.n_frames)
+        chosen = motion.contacts if contacts is None else tuple(contacts)
+        stack = identify_window(context, start, stop, contacts=chosen)
     _print_stack(stack)
     if args.output:
         write_json(args.output, stack_to_json(stack))
@@ -167,10 +213,11 @@ def _plot_stack(stack: Stack, output: str, title: str) -> None:
     plot_identification(stack, output, title=title)
     print_written(output)
     for task in stack.tasks:
-        if task.model == "minimum-jerk" and task.fit is not None and stack.sweep is not None:
+        human_like = task.model in ("minimum-jerk", "minimum-jerk-path") and task.kind != "posture"
+        if human_like and task.fit is not None and stack.sweep is not None:
             path = Path(output)
             figure = path.with_name(f"{path.stem}.{task.name}.minimum-jerk{path.suffix}")
-            observed = stack.sweep.features[task.name]
+            observed = window_features(stack, task.name)
             plot_minimum_jerk(stack.times, observed, task.fit, figure, title=task.name)
             print_written(figure)
 
@@ -205,7 +252,9 @@ def _cmd_projection(args: argparse.Namespace) -> int:
 
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
-    with progress_bar(f"{args.scenario}", total=args.n) as update:
+    if args.mocap:
+        return evaluate_mocap(args)
+    with open_engine_of(args) as engine, progress_bar(f"{args.scenario}", total=args.n) as update:
         report = evaluate_identification(
             args.scenario,
             count=args.n,
@@ -213,6 +262,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
             first_seed=args.seed,
             replay=not args.no_replay,
             progress=update,
+            engine=engine,
         )
     summary = report.summary()
     table = new_table(

@@ -14,15 +14,30 @@ y left, z up, turning with the root's heading only):
    and by minimum jerk along its own path
    (:class:`~sotseq.identification.task_models.MinimumJerkPathModel`),
    the timing law of curved human reaches.
-3. **Locomotion.** Where the root travels ``travel_distance`` over ``travel_window`` (sustained
-   progression: a boxer's lunge steps out and back and is not walking), the body walks; hand
-   movements there are ``arm swing``.
+3. **Walking** is the feet alternating support (:func:`find_steps`, :func:`gait_intervals`),
+   not the root travelling: a foot supports the body while it is low (within
+   ``contact_height`` of its lowest) and still (slower than ``contact_speed``); a *step* is
+   a foot leaving support and landing at least ``step_length`` away. The body walks (or runs)
+   over at least ``gait_steps`` steps that follow one another within ``step_gap``, by
+   alternating feet, each within 90° of the last one's direction — a lunge steps out and back,
+   a boxer's front foot shuffles in and out, neither is a gait. Hand movements there are
+   ``arm swing``.
 4. **Labels** of the other hand movements, from their shape in the heading frame:
-   ``punch`` — out and back (ends within ``return_ratio`` of its largest excursion), mostly
-   horizontal (a stance turns the pelvis away from the target, so the direction is not
-   asked), at least ``punch_reach`` far and ``punch_speed`` fast; ``reach`` — at least
-   ``reach_distance`` to a new place, away from the hand's rest (arms down); ``lower`` — the
-   same towards the rest; ``gesture`` — anything else.
+   ``punch`` — the arm extends away from the body and comes back: out and back (ends within
+   ``return_ratio`` of its largest excursion), at least ``punch_reach`` far and
+   ``punch_speed`` fast, the elbow going from bent (the hand at most ``bent_arm`` of the
+   arm's length from the shoulder) to straight (at least ``straight_arm``), the extended arm
+   pointing to the front half-space (a stance turns the pelvis up to ~80° from the target,
+   so only the back is excluded: a kick's counter-swing goes backward and down) and within
+   ``punch_elevation`` of the horizontal (not hanging, not overhead); ``reach`` — at least
+   ``reach_distance`` to a new place, away from the hand's rest (arms down), in one stroke
+   (minimum jerk along its path fits it to R² ≥ ``reach_fit``: a flourish or a strike made of
+   several strokes is not a reach); ``lower`` — the same towards the rest (the body's rest
+   posture, or the arm hanging from its shoulder); ``gesture`` — anything else (a wave, a
+   swing, a kick's arm: actions the vocabulary lacks). A punch is one stroke: the hand's
+   distance from its start passes half its largest value once. Without the arm's geometry
+   (a candidate library or skeleton map that names no shoulder and elbow), no movement is
+   called a punch, and the report says so.
 
 Trajectories come from a motion's one kinematics sweep (:func:`trajectories_from_context`) or
 straight from a recording's joints (:func:`trajectories_from_recording`, the Cartesian path
@@ -31,6 +46,7 @@ that needs no retargeting).
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -57,26 +73,53 @@ FEET = ("right_foot", "left_foot")
 POINTS = (*HANDS, *FEET)
 OPTIONAL_POINTS = ("head",)  # fitted when known, not labelled
 LABELS = ("punch", "reach", "lower", "gesture", "arm swing", "step")
+ARM_POINTS = {
+    "right_hand": ("right_shoulder", "right_elbow"),
+    "left_hand": ("left_shoulder", "left_elbow"),
+}
 PATH_MODEL = MinimumJerkPathModel()
 MIN_MOVEMENT_FRAMES = 8  # the minimum-jerk fits need this many samples
 
 
 @dataclass(frozen=True)
 class ActionSettings:
-    """Thresholds of movement detection and labelling ([m], [s], [m/s])."""
+    """Thresholds of movement detection and labelling ([m], [s], [m/s], ratios), each with the
+    physical reason for its value."""
 
-    speed_floor: float = 0.25
-    relative_speed: float = 0.2
-    merge_gap: float = 0.1
-    min_duration: float = 0.15
-    min_path: float = 0.10
-    smoothing: float = 0.1
-    travel_window: float = 2.0
-    travel_distance: float = 0.6
+    speed_floor: float = 0.25  # slower hand drift is posture sway, not a movement
+    relative_speed: float = 0.2  # a movement's own bell: 20 % of its peak splits two strokes
+    merge_gap: float = 0.1  # shorter dips are one stroke's speed ripples
+    min_duration: float = 0.15  # faster than any voluntary point-to-point movement
+    min_path: float = 0.10  # a hand moved less than a hand's width has not gone anywhere
+    smoothing: float = 0.1  # [s] velocity filter: mocap jitter, not the movement's bell
+    # walking: the feet alternate support
+    contact_height: float = 0.05  # a supporting foot: within the heel-to-toe roll of its lowest
+    contact_speed: float = 0.3  # a supporting foot does not slide; a swinging one moves > 1 m/s
+    step_length: float = 0.15  # a foot moved less is a weight shift or a shuffle, not a step
+    step_gap: float = 1.0  # steps of a gait follow within a stride; a pause ends the gait
+    gait_steps: int = 3  # left, right, left: two steps can be a lunge out (and two back)
+    # punches: the arm extends away from the body, fast, and comes back
     punch_reach: float = 0.20
-    reach_distance: float = 0.25
-    punch_speed: float = 1.5
+    punch_speed: float = 1.5  # a jab's hand peaks at 3–6 m/s; reaches and waves are slower
     return_ratio: float = 0.5
+    bent_arm: float = 0.75  # a guard: the hand within 75 % of the arm's length of the shoulder
+    straight_arm: float = 0.9  # a punch straightens the elbow to 90 % of the length or more
+    punch_elevation: float = 45.0  # [deg] the extended arm: not hanging, not overhead
+    reach_distance: float = 0.25
+    reach_fit: float = 0.98  # a reach is one stroke: minimum jerk along its path (R²) fits it
+
+
+@dataclass(frozen=True)
+class Arm:
+    """An arm's shoulder over time and its straight length.
+
+    Attributes:
+        shoulder: ``(T, 3)`` world positions of the shoulder joint [m].
+        length: shoulder-to-elbow plus elbow-to-hand [m] (the hand's distance when straight).
+    """
+
+    shoulder: np.ndarray
+    length: float
 
 
 @dataclass(frozen=True)
@@ -91,6 +134,7 @@ class PointTrajectories:
         rest: name → ``(3,)`` the point's rest position in the heading frame (standing, arms
             down), when known.
         source: where the trajectories come from.
+        arms: hand name → its :class:`Arm`, when the body's geometry names it.
     """
 
     times: np.ndarray
@@ -99,6 +143,7 @@ class PointTrajectories:
     heading: np.ndarray
     rest: dict[str, np.ndarray] = field(default_factory=dict)
     source: str = ""
+    arms: dict[str, Arm] = field(default_factory=dict)
 
     @property
     def dt(self) -> float:
@@ -153,7 +198,31 @@ def trajectories_from_context(
         heading=_heading_from_forward(rotations[:, :, 0]),
         rest=rest,
         source=source or context.motion.robot,
+        arms=_model_arms(context, data),
     )
+
+
+def _model_arms(context: IdentificationContext, rest_data: pin.Data) -> dict[str, Arm]:
+    """The arms the candidate library names (shoulder and elbow joints): shoulders over the
+    smoothed configurations (joint placements only, no frames or Jacobians), and the length
+    from the rest posture's placements (``rest_data``, the links are rigid)."""
+    robot, library = context.robot, context.library
+    joints = {hand: library.arm_joints(hand) for hand in HANDS}
+    known = {hand: pair for hand, pair in joints.items() if pair is not None}
+    if not known:
+        return {}
+    shoulders = {hand: np.empty((len(context.velocity.q), 3)) for hand in known}
+    data = robot.create_data()
+    for k, configuration in enumerate(context.velocity.q):
+        pin.forwardKinematics(robot.model, data, configuration)
+        for hand, (shoulder, _) in known.items():
+            shoulders[hand][k] = data.oMi[shoulder].translation
+    arms = {}
+    for hand, (shoulder, elbow) in known.items():
+        wrist = rest_data.oMf[library[hand].frame_index].translation  # type: ignore[attr-defined]
+        s, e = rest_data.oMi[shoulder].translation, rest_data.oMi[elbow].translation
+        arms[hand] = Arm(shoulders[hand], float(np.linalg.norm(e - s) + np.linalg.norm(wrist - e)))
+    return arms
 
 
 def trajectories_from_recording(
@@ -163,7 +232,8 @@ def trajectories_from_recording(
 
     ``effectors``: body point → recording joint, for the hands, the feet, ``root`` and the
     two hips ``left_hip``/``right_hip`` (the heading is perpendicular to the hip axis), and
-    optionally ``head``.
+    optionally ``head`` and each arm's ``right_shoulder``/``right_elbow`` (and left): the arm's
+    length is the median shoulder–elbow plus elbow–hand distance.
     """
     needed = (*POINTS, "root", "left_hip", "right_hip")
     missing = [n for n in needed if n not in effectors]
@@ -174,12 +244,21 @@ def trajectories_from_recording(
     lateral = joint["left_hip"] - joint["right_hip"]
     forward = np.column_stack([lateral[:, 1], -lateral[:, 0]])
     times = np.arange(recording.n_frames) * recording.frame_time
+    arms = {}
+    for hand, (shoulder_name, elbow_name) in ARM_POINTS.items():
+        if shoulder_name in effectors and elbow_name in effectors:
+            shoulder = recording.joint(effectors[shoulder_name])
+            elbow = recording.joint(effectors[elbow_name])
+            upper = np.median(np.linalg.norm(elbow - shoulder, axis=1))
+            fore = np.median(np.linalg.norm(joint[hand] - elbow, axis=1))
+            arms[hand] = Arm(shoulder, float(upper + fore))
     return PointTrajectories(
         times=times,
         points={name: joint[name] for name in (*POINTS, *OPTIONAL_POINTS) if name in joint},
         origin=joint["root"],
         heading=_heading_from_forward(forward),
         source=recording.source,
+        arms=arms,
     )
 
 
@@ -214,6 +293,8 @@ class Movement:
         displacement: ``(3,)`` end minus start, heading frame [m].
         fit: the best task-model fit (lowest BIC) of the heading-frame trajectory.
         path_fit: the minimum-jerk-along-the-path fit of the same trajectory.
+        arm_extension: a hand's distance from its shoulder over the arm's length at the
+            start, farthest and end of the movement (None: no arm geometry, or not a hand).
     """
 
     effector: str
@@ -227,16 +308,20 @@ class Movement:
     displacement: np.ndarray
     fit: TaskFit
     path_fit: TaskFit
+    arm_extension: tuple[float, float, float] | None = None
 
 
 @dataclass(frozen=True)
 class ActionReport:
-    """The movements of a motion, in time order, and its locomotion intervals [s]."""
+    """The movements of a motion in time order, its walking intervals [s] (``locomotion``),
+    the feet's steps, and notes on what could not be decided."""
 
     movements: tuple[Movement, ...]
     locomotion: tuple[tuple[float, float], ...]
     duration: float
     source: str = ""
+    steps: tuple[Step, ...] = ()
+    notes: tuple[str, ...] = ()
 
     def of(self, label: str) -> list[Movement]:
         return [m for m in self.movements if m.label == label]
@@ -307,25 +392,168 @@ def fit_points(times: np.ndarray, values: np.ndarray) -> tuple[TaskFit, TaskFit]
     return SelectingModel(models).fit(times, values), PATH_MODEL.fit(times, values)
 
 
+@dataclass(frozen=True)
+class Step:
+    """A foot leaving support and landing elsewhere: frames ``[start, stop)``, displacement
+    ``(2,)`` on the ground [m]."""
+
+    foot: str
+    start: int
+    stop: int
+    t_start: float
+    t_end: float
+    displacement: np.ndarray
+
+    @property
+    def length(self) -> float:
+        return float(np.linalg.norm(self.displacement))
+
+
+def _ground_speed(points: np.ndarray, dt: float, settings: ActionSettings) -> np.ndarray:
+    """Horizontal speed [m/s] of world points ``(T, 3)``, filtered like the hands'."""
+    window = max(5, 2 * round(settings.smoothing / dt / 2) + 1)
+    if window >= len(points):
+        velocity = np.gradient(points[:, :2], dt, axis=0)
+    else:
+        velocity = savgol_filter(points[:, :2], window, 3, deriv=1, delta=dt, axis=0)
+    return np.linalg.norm(velocity, axis=1)
+
+
+def find_steps(trajectories: PointTrajectories, settings: ActionSettings) -> list[Step]:
+    """Every step of both feet, in time order: a foot supports the body while it is within
+    ``contact_height`` of its lowest and slower than ``contact_speed``; between two supports
+    it swings, and the swing is a step when the foot lands ``step_length`` away or more.
+    A swing at the clip's edge counts from (or to) the first (last) frame."""
+    steps = []
+    times, dt = trajectories.times, trajectories.dt
+    for foot in FEET:
+        world = trajectories.points[foot]
+        height = world[:, 2] - float(np.min(world[:, 2]))
+        support = (height <= settings.contact_height) & (
+            _ground_speed(world, dt, settings) <= settings.contact_speed
+        )
+        for a, b in _runs(~support):
+            lift, land = max(a - 1, 0), min(b, len(times) - 1)
+            displacement = world[land, :2] - world[lift, :2]
+            if np.linalg.norm(displacement) >= settings.step_length:
+                steps.append(
+                    Step(foot, lift, land + 1, float(times[lift]), float(times[land]), displacement)
+                )
+    steps.sort(key=lambda step: step.t_start)
+    return steps
+
+
+def gait_intervals(steps: Sequence[Step], settings: ActionSettings) -> list[tuple[int, int]]:
+    """Frame windows ``[start, stop)`` where the feet alternate support (the module doc):
+    runs of steps, each within ``step_gap`` of the previous one's landing and within 90° of
+    its direction, with at least ``gait_steps`` steps in strict alternation of the feet."""
+    runs: list[list[Step]] = []
+    for step in steps:
+        last = runs[-1][-1] if runs else None
+        if (
+            last is not None
+            and step.t_start - last.t_end <= settings.step_gap
+            and float(np.dot(step.displacement, last.displacement)) > 0
+        ):
+            runs[-1].append(step)
+        else:
+            runs.append([step])
+    windows = []
+    for run in runs:
+        alternating = longest = 1
+        for previous, step in itertools.pairwise(run):
+            alternating = alternating + 1 if step.foot != previous.foot else 1
+            longest = max(longest, alternating)
+        if longest >= settings.gait_steps:
+            windows.append((run[0].start, max(step.stop for step in run)))
+    return windows
+
+
+@dataclass(frozen=True)
+class _ArmMovement:
+    """A hand movement seen from its shoulder: offsets ``(n, 3)`` [m] in the heading frame,
+    their length over the arm's ``(n,)``, and the arm's length [m]."""
+
+    offset: np.ndarray
+    ratio: np.ndarray
+    length: float
+
+
+def _arm_movement(
+    hand: np.ndarray, arm: Arm | None, heading: np.ndarray, window: slice
+) -> _ArmMovement | None:
+    if arm is None or arm.length <= 0:
+        return None
+    offset = _into_heading(hand[window] - arm.shoulder[window], heading[window])
+    return _ArmMovement(offset, np.linalg.norm(offset, axis=1) / arm.length, arm.length)
+
+
+def _is_punch(arm: _ArmMovement | None, settings: ActionSettings) -> bool:
+    """The arm goes from bent to straight, extended to the front, not hanging or overhead."""
+    if arm is None:
+        return False
+    ratio, offset = arm.ratio, arm.offset
+    peak = int(np.argmax(ratio))
+    forward, up = offset[peak, [0, 2]] / max(float(np.linalg.norm(offset[peak])), 1e-9)
+    return bool(
+        ratio[0] <= settings.bent_arm
+        and ratio[peak] >= settings.straight_arm
+        and forward >= 0.0
+        and abs(up) <= np.sin(np.radians(settings.punch_elevation))
+    )
+
+
 def _label(
-    local: np.ndarray, speed: float, rest: np.ndarray | None, settings: ActionSettings
+    local: np.ndarray,
+    speed: float,
+    rest: np.ndarray | None,
+    arm: _ArmMovement | None,
+    path_r2: float,
+    settings: ActionSettings,
 ) -> tuple[str, np.ndarray, np.ndarray]:
+    """The label of a hand movement, and its excursion and displacement in the heading frame.
+
+    ``local``: the hand in the heading frame; ``rest``: its rest position there (None:
+    unknown). With the arm known, a reach must also be the arm's own movement — the hand going
+    to a new place relative to its shoulder too, so a trunk that dips or bows does not reach
+    by itself — and the rest is the arm hanging straight down.
+    """
     offsets = local - local[0]
-    distances = np.linalg.norm(offsets, axis=1)
-    excursion = offsets[int(np.argmax(distances))]
-    displacement = offsets[-1]
+    excursion, displacement, returns, once = _stroke(offsets, settings)
     reach = float(np.linalg.norm(excursion))
-    returns = float(np.linalg.norm(displacement)) <= settings.return_ratio * reach
-    level = float(np.linalg.norm(excursion[:2])) >= 0.7 * reach
-    if returns and level and reach >= settings.punch_reach and speed >= settings.punch_speed:
+    fast = reach >= settings.punch_reach and speed >= settings.punch_speed
+    if returns and once and fast and _is_punch(arm, settings):
         return "punch", excursion, displacement
-    if not returns and reach >= settings.reach_distance:
-        if rest is not None:  # towards the rest posture or away from it
-            home = np.linalg.norm(local[-1] - rest) < np.linalg.norm(local[0] - rest)
+    to_new_place = not returns and reach >= settings.reach_distance
+    home_offset = None if rest is None else rest - local[0]  # the rest, from the start
+    shape = offsets
+    if arm is not None:
+        shape = arm.offset - arm.offset[0]
+        arm_excursion, _, arm_returns, _ = _stroke(shape, settings)
+        to_new_place &= not arm_returns
+        to_new_place &= float(np.linalg.norm(arm_excursion)) >= settings.reach_distance
+        home_offset = np.array([0.0, 0.0, -arm.length]) - arm.offset[0]
+    if to_new_place and path_r2 >= settings.reach_fit:
+        if home_offset is not None:  # towards the rest posture or away from it
+            home = np.linalg.norm(shape[-1] - home_offset) < np.linalg.norm(home_offset)
         else:  # no rest posture known: a movement mostly downward goes back to rest
             home = bool(displacement[2] < -0.5 * reach)
         return ("lower" if home else "reach"), excursion, displacement
     return "gesture", excursion, displacement
+
+
+def _stroke(
+    offsets: np.ndarray, settings: ActionSettings
+) -> tuple[np.ndarray, np.ndarray, bool, bool]:
+    """Of a trajectory's offsets from its start ``(n, 3)``: the largest excursion, the end
+    displacement, whether it comes back (within ``return_ratio``), and whether it goes out
+    once (its distance passes half its largest value once: one stroke, not a wave's many)."""
+    distances = np.linalg.norm(offsets, axis=1)
+    farthest = int(np.argmax(distances))
+    reach = float(distances[farthest])
+    returns = float(distances[-1]) <= settings.return_ratio * reach
+    once = len(_runs(distances >= 0.5 * reach)) == 1
+    return offsets[farthest], offsets[-1], returns, once
 
 
 def _intervals(mask: np.ndarray, times: np.ndarray) -> list[tuple[float, float]]:
@@ -340,18 +568,22 @@ def recognise_actions(
     settings: ActionSettings | None = None,
     effectors: Sequence[str] = HANDS,
 ) -> ActionReport:
-    """The labelled movements of ``effectors`` and the locomotion intervals (module doc)."""
+    """The labelled movements of ``effectors``, the steps and the walking intervals (module
+    doc)."""
     settings = settings or ActionSettings()
     times, dt = trajectories.times, trajectories.dt
     if len(times) < 8:
         raise SotseqError(f"{len(times)} frames are too few to find movements (at least 8)")
-    moving = np.zeros(len(times), dtype=bool)
-    ground = trajectories.origin[:, :2]
-    half = max(1, round(settings.travel_window / (2 * dt)))
-    for k in range(len(times)):
-        before, after = max(0, k - half), min(len(times) - 1, k + half)
-        if np.linalg.norm(ground[after] - ground[before]) >= settings.travel_distance:
-            moving[max(0, k - half // 2) : k + half // 2 + 1] = True
+    steps = find_steps(trajectories, settings)
+    walking = np.zeros(len(times), dtype=bool)
+    for a, b in gait_intervals(steps, settings):
+        walking[a:b] = True
+    notes = [
+        f"{hand}: the body names no shoulder and elbow for it, so none of its movements is "
+        "called a punch"
+        for hand in effectors
+        if hand in HANDS and hand not in trajectories.arms
+    ]
     movements = []
     for name in effectors:
         local = trajectories.local(name)
@@ -360,16 +592,31 @@ def recognise_actions(
             path = float(np.sum(np.linalg.norm(np.diff(local[a:b], axis=0), axis=1)))
             if path < settings.min_path:
                 continue
+            arm = (
+                _arm_movement(
+                    trajectories.points[name],
+                    trajectories.arms.get(name),
+                    trajectories.heading,
+                    slice(a, b),
+                )
+                if name in HANDS
+                else None
+            )
+            fit, path_fit = fit_points(times[a:b], local[a:b])
             label, excursion, displacement = _label(
-                local[a:b], float(np.max(speed[a:b])), trajectories.rest.get(name), settings
+                local[a:b],
+                float(np.max(speed[a:b])),
+                trajectories.rest.get(name),
+                arm,
+                path_fit.r2,
+                settings,
             )
             if name in FEET:
                 label = "step"
             elif name not in HANDS:  # the head: fitted, never a reach or a punch
                 label = "gesture"
-            elif np.mean(moving[a:b]) > 0.5:
+            elif np.mean(walking[a:b]) > 0.5:
                 label = "arm swing"
-            fit, path_fit = fit_points(times[a:b], local[a:b])
             movements.append(
                 Movement(
                     effector=name,
@@ -383,14 +630,21 @@ def recognise_actions(
                     displacement=displacement,
                     fit=fit,
                     path_fit=path_fit,
+                    arm_extension=(
+                        None
+                        if arm is None
+                        else (float(arm.ratio[0]), float(np.max(arm.ratio)), float(arm.ratio[-1]))
+                    ),
                 )
             )
     movements.sort(key=lambda m: (m.t_start, m.effector))
     return ActionReport(
         movements=tuple(movements),
-        locomotion=tuple(_intervals(moving, times)),
+        locomotion=tuple(_intervals(walking, times)),
         duration=float(times[-1] - times[0]),
         source=trajectories.source,
+        steps=tuple(steps),
+        notes=tuple(notes),
     )
 
 
@@ -416,6 +670,16 @@ def actions_to_json(report: ActionReport) -> dict[str, Any]:
         "duration": report.duration,
         "counts": report.counts(),
         "locomotion": [list(span) for span in report.locomotion],
+        "steps": [
+            {
+                "foot": step.foot,
+                "t_start": step.t_start,
+                "t_end": step.t_end,
+                "displacement": step.displacement.tolist(),
+            }
+            for step in report.steps
+        ],
+        "notes": list(report.notes),
         "movements": [
             {
                 "effector": m.effector,
@@ -427,6 +691,7 @@ def actions_to_json(report: ActionReport) -> dict[str, Any]:
                 "displacement": m.displacement.tolist(),
                 "fit": _fit_json(m.fit),
                 "path_fit": _fit_json(m.path_fit),
+                "arm_extension": None if m.arm_extension is None else list(m.arm_extension),
             }
             for m in report.movements
         ],

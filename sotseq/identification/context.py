@@ -12,6 +12,7 @@ noise the stop test compares the projected motion with (the noise floor). The re
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from scipy.signal import savgol_filter
@@ -50,11 +51,20 @@ class IdentificationSettings:
         decimate: run the projections on every k-th frame, k = filter window / 5 (the
             filtered velocity has nothing faster); fits always use every frame.
         rcond: relative singular-value cut-off of the batched pseudo-inverses.
-        model: the task model: ``auto`` chooses one per window among :data:`TASK_MODELS`
-            (exponential, second-order, minimum-jerk; see
+        model: the task model: ``auto`` chooses one per window among the exponential,
+            second-order and minimum-jerk models (see
             :func:`sotseq.identification.identify.identify_window`), or one of
-            them by name.
+            :data:`TASK_MODELS` by name (``minimum-jerk-path`` only this way).
         seed: seed of the noise-floor draws.
+        tasks: the candidates that may be selected as tasks (None: all). The others can
+            still be contacts, held or balance constraints, and the posture is still the
+            regulariser below the tasks; names the library lacks are ignored.
+        min_task_travel: [m] a point candidate (a frame's or the CoM's position) is not
+            selected as a task unless it travels at least this far along its path in the
+            window (0: no such test).
+        balance_margin: [m] with the feet as contacts, a horizontal-CoM candidate is held
+            (reason ``balance``) when it stays within this distance of its position at the
+            window's start (None: no such test; see :meth:`_Window.balanced`).
     """
 
     window: float = 0.1
@@ -71,6 +81,58 @@ class IdentificationSettings:
     rcond: float = 1e-4
     model: str = "auto"
     seed: int = 0
+    tasks: tuple[str, ...] | None = None
+    min_task_travel: float = 0.0
+    balance_margin: float | None = None
+
+    @classmethod
+    def for_motion_capture(cls, **overrides: Any) -> IdentificationSettings:
+        """Settings for human motion retargeted from motion capture (``identify --mocap``).
+
+        A human does not run an exponentially converging stack: the hand makes one smooth
+        rest-to-rest stroke, the feet stand, the CoM keeps balance over them, and the trunk,
+        head and other arm follow. So:
+
+        - ``model="minimum-jerk-path"``: minimum jerk along the observed path, the timing
+          law of curved reaches (the paper's Fig. 9 fits a human reach with minimum jerk);
+          the posture below the tasks is fitted by the same law (it follows the stroke);
+        - ``tasks`` = :data:`MOTION_CAPTURE_TASKS`, the effectors (hands, feet): in human
+          motor control the end-effector is what a point-to-point movement controls, the
+          trunk and head carry it (their motion is the posture's), and the CoM is balance;
+        - ``min_task_travel`` = :data:`MOTION_CAPTURE_TRAVEL`, ``balance_margin`` =
+          :data:`MOTION_CAPTURE_BALANCE`, ``model_tolerance`` =
+          :data:`MOTION_CAPTURE_TOLERANCE` (each with its physical reason).
+
+        ``overrides`` replace any field.
+        """
+        preset: dict[str, Any] = {
+            "model": "minimum-jerk-path",
+            "model_tolerance": MOTION_CAPTURE_TOLERANCE,
+            "tasks": MOTION_CAPTURE_TASKS,
+            "min_task_travel": MOTION_CAPTURE_TRAVEL,
+            "balance_margin": MOTION_CAPTURE_BALANCE,
+        }
+        return cls(**{**preset, **overrides})
+
+
+# The motion-capture preset (IdentificationSettings.for_motion_capture), for the human model's
+# candidate library (sotseq/data/candidates/human.json). The effectors whose motion the
+# recording shows: every skeleton map (sotseq/data/skeletons) fits joint positions, the wrists
+# and ankles the last of the limbs, so the hands' and feet's positions are observed; the
+# hands' orientation and the gaze (beyond the wrists and the neck) are not, whatever the
+# retargeting leaves them at.
+MOTION_CAPTURE_TASKS = ("right_hand", "left_hand", "right_foot", "left_foot")
+# A hand moved less than a hand's width (~10 cm) has not gone anywhere: the other hand carried
+# by the trunk's lean moves a few cm (ActionSettings.min_path, the same reason).
+MOTION_CAPTURE_TRAVEL = 0.10  # [m]
+# Half a human foot's width (a foot is ~10 cm wide): a CoM that moves less stays over the
+# same double support. Shifting the weight onto one foot moves it half the stance width
+# (≥ 10 cm), a task; quiet stance and the postural adjustments of an arm movement move it
+# 1–3 cm, balance.
+MOTION_CAPTURE_BALANCE = 0.05  # [m]
+# The hands' retargeting error (1.2–1.5 cm at the wrists on the reach clip, import-bvh's
+# table) relative to the shortest reach (0.25 m, ActionSettings.reach_distance): ~5 %.
+MOTION_CAPTURE_TOLERANCE = 0.05
 
 
 @dataclass

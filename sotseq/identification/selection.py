@@ -7,7 +7,12 @@ each round (:func:`_selection_round`)
    of J P q̇ stands out of the noise floor and of a fraction of what it was under P_c;
 2. fits each one's task model to its observed trajectory along the task-space directions it
    still moves (:meth:`~sotseq.identification.window._Window.fit`), or, for the posture below
-   selected tasks, the regulariser law (:mod:`sotseq.identification.regulariser`);
+   selected tasks, the regulariser law (:mod:`sotseq.identification.regulariser`) — with the
+   minimum-jerk-path model (human motion) the same model, along the joint directions the
+   tasks leave free: the body follows the hand's stroke. Settings that name the tasks
+   (``settings.tasks``, ``min_task_travel``, the motion-capture preset) leave the other
+   candidates out (:func:`_may_be_task`), and the posture is then chosen only once no named
+   task fits;
 3. accepts the fits that fit (R², χ, signal-to-noise, :func:`_acceptable`) and chooses one,
    the lowest χ with two preferences for the simpler explanation (:func:`_choose`);
 4. pushes it (:func:`_push`): P ← P − (J P)⁺(J P) with its control Jacobian; the candidates it
@@ -49,6 +54,7 @@ from sotseq.tasks import FrameTask, Task
 
 logger = logging.getLogger(__name__)
 
+PATH_MODEL = "minimum-jerk-path"  # the task model whose posture below the tasks uses it too
 FREE_DIRECTION_SHARE = 0.1  # a direction keeping less of its mobility under P_c is not free
 
 
@@ -251,14 +257,33 @@ def _selection_round(state: _Selection) -> list[_Candidate]:
     for i, name in enumerate(state.names):
         if name in state.taken or not _still_moves(state, i):
             continue
+        block = slice(state.offsets[i], state.offsets[i + 1])
         if library[name].kind == "posture" and state.selected:  # a regulariser is below tasks
-            candidate = _regulariser_candidate(state, i, name)
+            if state.window.model.name == PATH_MODEL:  # the posture follows the stroke
+                candidate = _task_candidate(state, i, name, mobility[:, block])
+            else:
+                candidate = _regulariser_candidate(state, i, name)
+        elif not _may_be_task(state.window, name):
+            continue
         else:
-            block = slice(state.offsets[i], state.offsets[i + 1])
             candidate = _task_candidate(state, i, name, mobility[:, block])
         if candidate is not None:
             round_.append(candidate)
     return round_
+
+
+def _may_be_task(window: _Window, name: str) -> bool:
+    """Whether a candidate may be selected as a task: it is one of ``settings.tasks`` (when
+    given) and, a point candidate, travels at least ``settings.min_task_travel``
+    (:meth:`_Window.travel`). Robots' settings name no tasks and ask no travel: all may."""
+    settings = window.settings
+    if settings.tasks is not None and name not in settings.tasks:
+        return False
+    if settings.min_task_travel > 0:
+        travel = window.travel(name)
+        if np.isfinite(travel) and travel < settings.min_task_travel:
+            return False
+    return True
 
 
 def _regulariser_candidate(state: _Selection, i: int, name: str) -> _Candidate | None:
@@ -409,8 +434,9 @@ def _push(state: _Selection, best: _Candidate, round_: list[_Candidate]) -> None
     of the motion is the energy it removed, (E(P q̇) − E(P' q̇)) / E(P_c q̇)."""
     window, dt = state.window, state.window.dt
     chosen = best.name
-    if window.context.library[chosen].kind == "posture":
+    if window.context.library[chosen].kind == "posture" and best.fit.model != PATH_MODEL:
         window.keep(chosen, best.fit)  # what is reported: the regulariser's fit
+    # (the posture following the stroke reports its fit over all its joints, window.fit)
     control = window.control_jacobian(chosen)
     updated = _projector_update(state.projector, control, window.settings.rcond)
     new_remaining, new_noise = state.project(updated)
@@ -452,5 +478,26 @@ def _select_tasks(state: _Selection) -> None:
             nearest = sorted(round_, key=lambda c: c.chi if np.isfinite(c.chi) else np.inf)
             state.near_misses = [c.name for c in nearest[:NEAR_MISSES]]
             break
-        best = _choose(acceptable, library, state.selected)
+        if settings.tasks is None:
+            best = _choose(acceptable, library, state.selected)
+        else:
+            best = _choose_effector(acceptable, library, state.window)
         _push(state, best, round_)
+
+
+def _choose_effector(
+    acceptable: list[_Candidate], library: CandidateLibrary, window: _Window
+) -> _Candidate:
+    """The round's choice when the settings name the tasks (effectors, human motion): the
+    named task that travels farthest in the window (:meth:`_Window.travel`; a candidate
+    without a position by its motion in the null space, ``shown``), and the posture, their
+    regulariser, only once no named task fits.
+
+    A smooth rest-to-rest stroke fits minimum jerk along its path whether it is the hand that
+    reaches or the guard hand and the foot stepping under a punch (R² ≈ 1 for all), so χ
+    does not rank them; the effector that goes farthest is the movement's, the others
+    accompany it."""
+    named = [c for c in acceptable if library[c.name].kind != "posture"]
+    if not named:
+        return min(acceptable, key=lambda c: c.chi)
+    return max(named, key=lambda c: (np.nan_to_num(window.travel(c.name), nan=-1.0), c.shown))

@@ -73,9 +73,10 @@ class RecognisedTask:
         """The fitted convergence law in a few words (λ, PD gains, or minimum-jerk timing)."""
         if self.model == "second-order":
             return f"PD kp={self.parameters['kp']:.1f} kd={self.parameters['kd']:.1f}"
-        if self.model == "minimum-jerk":
+        if self.model in ("minimum-jerk", "minimum-jerk-path"):
             duration = sum(self.parameters[k] for k in ("t1", "t2", "t3"))
-            return f"min-jerk from {self.parameters['t0']:.2f} s over {duration:.2f} s"
+            along = " along its path" if self.model == "minimum-jerk-path" else ""
+            return f"min-jerk{along} from {self.parameters['t0']:.2f} s over {duration:.2f} s"
         return f"λ={self.gain:.2f}/s"
 
 
@@ -85,12 +86,13 @@ class HeldConstraint:
     held feature.
 
     ``value`` is the feature's mean over the window; ``ratio`` the held test statistic
-    (observed / attainable displacement; nan for given contacts).
+    (observed / attainable displacement; for ``balance`` the CoM's horizontal excursion over
+    the balance margin; nan for given contacts).
     """
 
     name: str
     kind: str
-    reason: str  # "contact" | "given" | "held"
+    reason: str  # "contact" | "given" | "held" | "balance"
     value: np.ndarray
     ratio: float
 

@@ -472,6 +472,9 @@ class MinimumJerkModel:
         return fit.start + np.outer(u, fit.target - fit.start)
 
 
+PROGRESS_PARAMETERS = 6  # the path model's progress law: 4 shape parameters, σ(t₀), Δσ
+
+
 class MinimumJerkPathModel:
     """Minimum jerk *along the observed path*: the timing law of a curved human reach.
 
@@ -483,8 +486,11 @@ class MinimumJerkPathModel:
     the fitted σ(t), so ``r2`` is over positions, and ``details["r2_progress"]`` over σ.
 
     The path is the trajectory itself, so this model fits smooth task-space trajectories
-    (motion capture), not noisy ones whose length noise inflates; identification on robots
-    does not use it.
+    (motion capture), not noisy ones whose length noise inflates; identification uses it only
+    when asked (``IdentificationSettings(model="minimum-jerk-path")``, the motion-capture
+    preset), never on its own (``auto`` does not try it). The fit keeps the path: its
+    ``parameters`` are the progress law's six, then the observed path ``(T, d)`` flattened, so
+    :meth:`predict` needs nothing else.
     """
 
     name = "minimum-jerk-path"
@@ -513,9 +519,17 @@ class MinimumJerkPathModel:
             "sigma_end": float(progress.target[0]),
             "r2_progress": progress.r2,
         }
+        parameters = np.concatenate([progress.parameters, y.ravel()])
         return _fit_result(
-            self.name, y, cost, total, y[-1], float("nan"), y[0], progress.parameters, details
+            self.name, y, cost, total, y[-1], float("nan"), y[0], parameters, details
         )
+
+    def predict(self, fit: TaskFit, times: np.ndarray) -> np.ndarray:
+        """The positions ``(T, d)`` the fit predicts at ``times`` on the path it kept."""
+        if "sigma_end" not in fit.details:  # a still trajectory: it stays where it is
+            return np.tile(fit.target, (len(times), 1))
+        path = fit.parameters[PROGRESS_PARAMETERS:].reshape(-1, fit.target.size)
+        return self._along(path, self._arc_length(path), self.progress(fit, times))
 
     @staticmethod
     def _along(y: np.ndarray, arc: np.ndarray, sigma: np.ndarray) -> np.ndarray:
@@ -525,7 +539,8 @@ class MinimumJerkPathModel:
     def progress(self, fit: TaskFit, times: np.ndarray) -> np.ndarray:
         """σ(t), the fitted distance along the path at ``times`` ``(T,)``."""
         end, start = np.array([fit.details["sigma_end"]]), np.array([fit.details["sigma_start"]])
-        law = TaskFit("minimum-jerk", end, float("nan"), start, 0.0, 0.0, 0.0, fit.parameters)
+        shape = fit.parameters[:PROGRESS_PARAMETERS]
+        law = TaskFit("minimum-jerk", end, float("nan"), start, 0.0, 0.0, 0.0, shape)
         return TASK_MODELS["minimum-jerk"].predict(law, times)[:, 0]
 
     def predict_along(self, fit: TaskFit, times: np.ndarray, values: np.ndarray) -> np.ndarray:
@@ -600,6 +615,7 @@ TASK_MODELS: dict[str, TaskModel] = {
     "exponential": ExponentialDecayModel(),
     "second-order": SecondOrderModel(),
     "minimum-jerk": MinimumJerkModel(),
+    "minimum-jerk-path": MinimumJerkPathModel(),
 }
 
 

@@ -19,7 +19,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from sotseq.identification.context import IdentificationContext
-from sotseq.identification.plausibility import implausible
+from sotseq.identification.plausibility import POINT_KINDS, implausible
 from sotseq.identification.projector import _gram
 from sotseq.identification.stack import HeldConstraint, RecognisedTask
 from sotseq.identification.task_models import (
@@ -188,12 +188,43 @@ class _Window:
         ratio = shown / reach
         return shown <= floor or ratio < self.settings.held_ratio, ratio
 
+    def travel(self, name: str) -> float:
+        """[m] the path length of a point candidate's position over the window (its first
+        three coordinates: a frame's or the CoM's position, a pose's translation, on every
+        frame); nan for candidates without a position (orientations, gaze, posture)."""
+        task = self.context.library[name]
+        if task.kind not in POINT_KINDS:
+            return float("nan")
+        position = self.feature(name)[:, :3]
+        return float(np.sum(np.linalg.norm(np.diff(position, axis=0), axis=1)))
+
+    def balanced(self, name: str) -> tuple[bool, float]:
+        """Whether a horizontal-CoM candidate keeps balance: with ``settings.balance_margin``
+        = m [m] and c(t) its horizontal position on every frame of the window,
+
+            excursion = maxₜ ‖c(t) − c(t₀)‖ ≤ m.
+
+        Standing on its feet, a body whose CoM moves less than m (half a foot's width in the
+        motion-capture preset) keeps it over the same support: that is balance, held, not a
+        task with a target. Returns (balanced, excursion / m); (False, nan) without a margin
+        or for any other candidate.
+        """
+        margin = self.settings.balance_margin
+        task = self.context.library[name]
+        if margin is None or task.kind != "com" or not getattr(task, "horizontal", False):
+            return False, float("nan")
+        values = self.feature(name)[:, :2]
+        excursion = float(np.max(np.linalg.norm(values - values[0], axis=1)))
+        return excursion <= margin, excursion / margin
+
 
 def _held_constraints(
     window: _Window, contacts: Sequence[str], constraints: Sequence[str]
 ) -> list[HeldConstraint]:
     """The contacts, the given constraints and the features the window holds
-    (:meth:`_Window.held`), in that order: what the projector holds from the start."""
+    (:meth:`_Window.held`), in that order: what the projector holds from the start. With
+    contacts (the support) and ``settings.balance_margin``, a horizontal CoM that keeps balance
+    (:meth:`_Window.balanced`) is held too, with reason ``balance``."""
     library = window.context.library
     fixed = list(dict.fromkeys([*contacts, *constraints]))
     held: list[HeldConstraint] = [
@@ -209,9 +240,13 @@ def _held_constraints(
     for task in library:
         if task.name not in fixed:
             is_held, ratio = window.held(task.name)
+            reason = "held"
+            if not is_held and contacts:
+                is_held, ratio = window.balanced(task.name)
+                reason = "balance"
             if is_held:
                 value = window.feature(task.name).mean(axis=0)
-                held.append(HeldConstraint(task.name, task.kind, "held", value, ratio))
+                held.append(HeldConstraint(task.name, task.kind, reason, value, ratio))
     return held
 
 

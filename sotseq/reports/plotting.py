@@ -56,6 +56,14 @@ def plot_task_trajectories(
     return _save(fig, path)
 
 
+def window_features(stack: Stack, name: str) -> np.ndarray:
+    """A candidate's feature ``(T, f)`` on the stack's window (its sweep covers the motion)."""
+    if stack.sweep is None:
+        raise ValueError("the stack carries no kinematics sweep")
+    start = int(np.searchsorted(stack.sweep.times, stack.times[0] - 1e-9))
+    return stack.sweep.features[name][start : start + len(stack.times)]
+
+
 def plot_identification(stack: Stack, path: str | os.PathLike[str], title: str = "") -> Path:
     """Fits of the recognised tasks (observed vs model, paper Figs. 4–6) and the norm of the
     projected motion after the constraints and after each selection (Fig. 7)."""
@@ -70,13 +78,13 @@ def plot_identification(stack: Stack, path: str | os.PathLike[str], title: str =
         fit = task.fit
         model = TASK_MODELS.get(fit.model) if fit is not None else None
         if sweep is not None and fit is not None and model is not None and task.kind != "gaze":
-            observed = sweep.features[task.name]
+            observed = window_features(stack, task.name)
             predicted = model.predict(fit, times)
             for d in range(min(observed.shape[1], 3)):
                 ax.plot(times, observed[:, d], ".", ms=1.5, color=f"C{d}", alpha=0.5)
                 ax.plot(times, predicted[:, d], "-", lw=1.2, color=f"C{d}")
         elif sweep is not None and fit is not None:
-            ax.plot(times, sweep.features[task.name], ".", ms=1.5)
+            ax.plot(times, window_features(stack, task.name), ".", ms=1.5)
         ax.set_title(f"{task.priority}: {task.name}  {task.law}  R²={task.r2:.4f}", fontsize=9)
         ax.grid(alpha=0.3)
     ax = fig.add_subplot(grid[rows - 1, :])

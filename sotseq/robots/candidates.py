@@ -4,7 +4,12 @@ A library file is JSON::
 
     {"schema": "sotseq/candidates/v1", "robot": "talos",
      "candidates": [{"name": "right_hand", "kind": "frame_position",
-                     "frame": "gripper_right_base_link"}, ...]}
+                     "frame": "gripper_right_base_link"}, ...],
+     "arms": {"right_hand": {"shoulder": "arm_right_2_joint", "elbow": "arm_right_4_joint"}}}
+
+``arms`` (optional) names, for a hand candidate, the model joints at its shoulder and elbow:
+the body geometry :mod:`sotseq.human.actions` reads to tell an arm's extension (a punch
+straightens the elbow) from any fast hand movement.
 
 Each robot of the registry ships one (``sotseq/data/candidates/<robot>.json``); users pass
 their own file to override it.
@@ -16,24 +21,53 @@ import os
 from collections.abc import Iterator, Sequence
 from typing import Any
 
-from sotseq.errors import CandidateLibraryError, UnknownTaskError
+from sotseq.errors import CandidateLibraryError, UnknownJointError, UnknownTaskError
 from sotseq.io.files import read_json
 from sotseq.robots.model import RobotModel
 from sotseq.tasks import Task, build_task
 
 CANDIDATES_SCHEMA = "sotseq/candidates/v1"
+ARM_JOINTS = ("shoulder", "elbow")
 
 
 class CandidateLibrary:
     """An ordered, name-indexed set of tasks on one robot."""
 
-    def __init__(self, robot: RobotModel, tasks: list[Task]) -> None:
+    def __init__(
+        self,
+        robot: RobotModel,
+        tasks: list[Task],
+        arms: dict[str, dict[str, str]] | None = None,
+    ) -> None:
         self.robot = robot
         self._tasks: dict[str, Task] = {}
         for task in tasks:
             if task.name in self._tasks:
                 raise CandidateLibraryError(f"candidate name {task.name!r} appears twice")
             self._tasks[task.name] = task
+        self.arms: dict[str, dict[str, str]] = {}
+        for hand, joints in (arms or {}).items():
+            self._check_arm(hand, joints)
+            self.arms[hand] = dict(joints)
+
+    def _check_arm(self, hand: str, joints: Any) -> None:
+        if hand not in self._tasks or getattr(self._tasks[hand], "frame_index", None) is None:
+            raise CandidateLibraryError(f"arms: {hand!r} is not a frame candidate of the library")
+        if not isinstance(joints, dict) or set(joints) != set(ARM_JOINTS):
+            raise CandidateLibraryError(
+                f"arms: {hand!r} needs exactly the joints {', '.join(ARM_JOINTS)}"
+            )
+        for joint in joints.values():
+            if not isinstance(joint, str) or not self.robot.model.existJointName(joint):
+                raise UnknownJointError(str(joint), self.robot.model.names[1:])
+
+    def arm_joints(self, hand: str) -> tuple[int, int] | None:
+        """Model joint indices (shoulder, elbow) of a hand candidate, if the library names them."""
+        joints = self.arms.get(hand)
+        if joints is None:
+            return None
+        model = self.robot.model
+        return model.getJointId(joints["shoulder"]), model.getJointId(joints["elbow"])
 
     @property
     def names(self) -> list[str]:
@@ -61,14 +95,18 @@ class CandidateLibrary:
                 raise UnknownTaskError(name, self._tasks)
 
     def subset(self, names: list[str]) -> CandidateLibrary:
-        return CandidateLibrary(self.robot, [self[n] for n in names])
+        arms = {hand: joints for hand, joints in self.arms.items() if hand in names}
+        return CandidateLibrary(self.robot, [self[n] for n in names], arms)
 
     def to_json(self) -> dict[str, Any]:
-        return {
+        document: dict[str, Any] = {
             "schema": CANDIDATES_SCHEMA,
             "robot": self.robot.name,
             "candidates": [task.spec() for task in self],
         }
+        if self.arms:
+            document["arms"] = {hand: dict(joints) for hand, joints in self.arms.items()}
+        return document
 
     @classmethod
     def from_json(cls, robot: RobotModel, document: Any, source: str = "") -> CandidateLibrary:
@@ -81,7 +119,10 @@ class CandidateLibrary:
                 f"unsupported candidate library schema {schema!r}{where}; "
                 f"expected {CANDIDATES_SCHEMA!r}"
             )
-        return cls(robot, [build_task(robot, spec) for spec in document["candidates"]])
+        arms = document.get("arms", {})
+        if not isinstance(arms, dict):
+            raise CandidateLibraryError(f"'arms' must be an object{where}")
+        return cls(robot, [build_task(robot, spec) for spec in document["candidates"]], arms)
 
 
 def load_candidates(

@@ -1,8 +1,8 @@
 """The ``import-bvh`` and ``actions`` commands, through :func:`sotseq.cli.main` in-process.
 
-Real clips are read from ``/work/shared/data/mocap`` (never copied; skipped when absent). Bad
-input must give exit code 2 and one ``sotseq: error:`` line on stderr, never a traceback or a
-hang.
+Real clips are read from ``$SOTSEQ_MOCAP`` or ``../shared/data/mocap`` beside the checkout
+(never copied; skipped when absent). Bad input must give exit code 2 and one
+``sotseq: error:`` line on stderr, never a traceback or a hang.
 """
 
 from __future__ import annotations

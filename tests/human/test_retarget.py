@@ -185,7 +185,9 @@ def test_shipped_maps_name_frames_of_the_human_model(human) -> None:
         missing = [f for f in skeleton.joints.values() if not human.model.existFrame(f)]
         assert not missing, (skeleton.name, missing)
         assert set(skeleton.effectors) == {"right_hand", "left_hand", "right_foot", "left_foot",
-                                           "root", "left_hip", "right_hip", "head"}  # fmt: skip
+                                           "root", "left_hip", "right_hip", "head",
+                                           "right_shoulder", "right_elbow",
+                                           "left_shoulder", "left_elbow"}  # fmt: skip
 
 
 @pytest.mark.skipif(not REACH.is_file(), reason="motion-capture clips not available")
