@@ -393,27 +393,11 @@ def _segment(job: Job) -> dict[str, Any]:
 
 
 def _actions(job: Job) -> dict[str, Any]:
-    """``sotseq actions FILE``'s document: a BVH retargeted onto the human model (the
-    command's defaults), or a motion file's kinematics sweep."""
-    from sotseq.human.actions import (
-        actions_to_json,
-        recognise_actions,
-        recording_trajectories,
-        trajectories_from_context,
-    )
+    """``sotseq actions FILE``'s document, with the command's defaults (a BVH retargeted onto
+    the human model, or a motion file's kinematics sweep)."""
+    from sotseq.human.actions import actions_to_json, read_action_input, recognise_actions
 
-    if Path(job.input).suffix.lower() == ".bvh":
-        from sotseq.human.bvh import read_bvh
-        from sotseq.robots.model import load_robot
-
-        trajectories, _ = recording_trajectories(read_bvh(job.input), load_robot("human"))
-    else:
-        from sotseq.identification import prepare_identification
-        from sotseq.io.motion_files import read_motion
-
-        context = prepare_identification(read_motion(job.input))
-        trajectories = trajectories_from_context(context, source=job.input)
-    return actions_to_json(recognise_actions(trajectories))
+    return actions_to_json(recognise_actions(read_action_input(job.input).trajectories))
 
 
 @dataclass(frozen=True)

@@ -26,16 +26,14 @@ from sotseq.human.actions import (
     ActionReport,
     PointTrajectories,
     actions_to_json,
+    read_action_input,
     recognise_actions,
-    recording_trajectories,
-    trajectories_from_context,
 )
 from sotseq.human.bvh import Recording, read_bvh
 from sotseq.human.evaluation import evaluate_actions, read_labelled_folder
 from sotseq.human.retarget import Retargeting, SkeletonMap, resolve_skeleton_map, retarget
-from sotseq.identification import prepare_identification
 from sotseq.io.motion_files import FORMATS as MOTION_FORMATS
-from sotseq.io.motion_files import read_motion, write_motion
+from sotseq.io.motion_files import write_motion
 from sotseq.reports.plotting import plot_actions, plot_minimum_jerk
 from sotseq.robots.model import load_robot
 
@@ -146,25 +144,22 @@ def _cmd_import_bvh(args: argparse.Namespace) -> int:
 
 def _action_input(args: argparse.Namespace) -> PointTrajectories:
     """Body-point trajectories of a BVH file (retargeted, or its joints with --cartesian) or
-    of a motion file (its kinematics sweep)."""
-    if Path(args.input).suffix.lower() != ".bvh":
-        if args.cartesian:
-            raise SotseqError("--cartesian applies to BVH recordings only")
-        context = prepare_identification(read_motion(args.input, bag=bag_options(args)))
-        return trajectories_from_context(context, source=str(args.input))
-    recording, skeleton = _recording(args.input, args)
-    trajectories, result = recording_trajectories(
-        recording, load_robot(args.robot), skeleton, cartesian=args.cartesian
-    )
-    if result is not None:
-        _print_retargeting(result, recording)
-    else:
+    of a motion file or bag (its kinematics sweep); what was read is printed."""
+    skeleton = resolve_skeleton_map(args.skeleton_map) if args.skeleton_map else None
+    read = read_action_input(
+        args.input, args.robot, skeleton, args.cartesian, _units(args.units), args.up,
+        bag=bag_options(args),
+    )  # fmt: skip
+    if read.recording is not None and read.retargeting is not None:
+        _print_retargeting(read.retargeting, read.recording)
+    elif read.recording is not None:
+        recording = read.recording
         console.print(
             f"{recording.source}: {recording.n_frames} frames, units {recording.units}; "
             "its joints, no retargeting",
             highlight=False,
         )
-    return trajectories
+    return read.trajectories
 
 
 def _print_actions(report: ActionReport) -> None:

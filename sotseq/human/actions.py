@@ -47,8 +47,10 @@ that needs no retargeting).
 from __future__ import annotations
 
 import itertools
+import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -56,7 +58,7 @@ import pinocchio as pin
 from scipy.signal import savgol_filter
 
 from sotseq.errors import SotseqError
-from sotseq.human.bvh import Recording
+from sotseq.human.bvh import Recording, read_bvh
 from sotseq.human.retarget import Retargeting, SkeletonMap, choose_skeleton_map, retarget
 from sotseq.identification import IdentificationContext, prepare_identification
 from sotseq.identification.task_models import (
@@ -65,7 +67,9 @@ from sotseq.identification.task_models import (
     SelectingModel,
     TaskFit,
 )
-from sotseq.robots.model import RobotModel
+from sotseq.io.bags import BagOptions
+from sotseq.io.motion_files import read_motion
+from sotseq.robots.model import RobotModel, load_robot
 
 ACTIONS_SCHEMA = "sotseq/actions/v1"
 HANDS = ("right_hand", "left_hand")
@@ -277,6 +281,41 @@ def recording_trajectories(
     result = retarget(recording, robot, skeleton)
     context = prepare_identification(result.motion)
     return trajectories_from_context(context, source=recording.source), result
+
+
+@dataclass(frozen=True)
+class ActionInput:
+    """What :func:`read_action_input` read: the trajectories, and for a BVH file its
+    recording and (unless ``cartesian``) its retargeting."""
+
+    trajectories: PointTrajectories
+    recording: Recording | None = None
+    retargeting: Retargeting | None = None
+
+
+def read_action_input(
+    path: str | os.PathLike[str],
+    robot: str = "human",
+    skeleton: SkeletonMap | None = None,
+    cartesian: bool = False,
+    units: str | float = "auto",
+    up: str = "y",
+    bag: BagOptions | None = None,
+) -> ActionInput:
+    """The body-point trajectories ``actions`` reads from a file: a ``.bvh`` recording
+    (retargeted onto ``robot`` with ``skeleton``, or its own joints with ``cartesian``; read
+    with ``units`` and ``up``), or a motion file or ROS bag (``bag``), through its kinematics
+    sweep."""
+    if Path(path).suffix.lower() != ".bvh":
+        if cartesian:
+            raise SotseqError("--cartesian applies to BVH recordings only")
+        context = prepare_identification(read_motion(path, bag=bag))
+        return ActionInput(trajectories_from_context(context, source=str(path)))
+    recording = read_bvh(path, units, up)
+    trajectories, result = recording_trajectories(
+        recording, load_robot(robot), skeleton, cartesian=cartesian
+    )
+    return ActionInput(trajectories, recording, result)
 
 
 @dataclass(frozen=True)

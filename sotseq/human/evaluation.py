@@ -169,6 +169,9 @@ def read_labelled_folder(
     if not root.is_dir():
         raise SotseqError(f"{root}: not a folder of motion-capture clips")
     labels = read_labels(labels_path or root / LABELS_FILE)
+    outside = [name for name in labels if Path(name).name != name or name in ("", ".", "..")]
+    if outside:  # a labels file names clips of its folder, not paths elsewhere
+        raise SotseqError(f"{root}: labelled clip names must be file names: {outside[0]!r}")
     missing = [name for name in labels if not (root / name).is_file()]
     if missing:
         raise SotseqError(f"{root}: labelled clips missing: {', '.join(sorted(missing))}")

@@ -151,8 +151,10 @@ def test_evaluate_mocap_fails_and_says_where_on_wrong_labels(one_clip_folder, ca
         (lambda d: None, "labels.json"),  # no labels.json
         (lambda d: _write_labels(d, **{"missing.bvh": entry()}), "labelled clips missing"),
         (lambda d: (d / "labels.json").write_text("[1"), "labels file"),
+        (lambda d: _write_labels(d, **{"../x.bvh": entry()}), "must be file names"),
+        (lambda d: _write_labels(d, **{"/etc/hosts": entry()}), "must be file names"),
     ],
-    ids=["no labels", "missing clip", "corrupt labels"],
+    ids=["no labels", "missing clip", "corrupt labels", "parent path", "absolute path"],
 )
 def test_evaluate_mocap_bad_folders_are_one_line_errors(one_clip_folder, capsys, setup, message):
     setup(one_clip_folder)
