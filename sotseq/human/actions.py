@@ -207,25 +207,20 @@ def trajectories_from_context(
 
 
 def _model_arms(context: IdentificationContext, rest_data: pin.Data) -> dict[str, Arm]:
-    """The arms the candidate library names (shoulder and elbow joints): shoulders over the
-    smoothed configurations (joint placements only, no frames or Jacobians), and the length
-    from the rest posture's placements (``rest_data``, the links are rigid)."""
-    robot, library = context.robot, context.library
-    joints = {hand: library.arm_joints(hand) for hand in HANDS}
-    known = {hand: pair for hand, pair in joints.items() if pair is not None}
-    if not known:
-        return {}
-    shoulders = {hand: np.empty((len(context.velocity.q), 3)) for hand in known}
-    data = robot.create_data()
-    for k, configuration in enumerate(context.velocity.q):
-        pin.forwardKinematics(robot.model, data, configuration)
-        for hand, (shoulder, _) in known.items():
-            shoulders[hand][k] = data.oMi[shoulder].translation
+    """The arms the candidate library names (shoulder and elbow joints): the shoulders from
+    the kinematics sweep, the length from the rest posture's placements (``rest_data``; the
+    links are rigid)."""
+    library = context.library
     arms = {}
-    for hand, (shoulder, elbow) in known.items():
+    for hand in HANDS:
+        joints = library.arm_joints(hand)
+        if joints is None:
+            continue
+        shoulder, elbow = joints
         wrist = rest_data.oMf[library[hand].frame_index].translation  # type: ignore[attr-defined]
         s, e = rest_data.oMi[shoulder].translation, rest_data.oMi[elbow].translation
-        arms[hand] = Arm(shoulders[hand], float(np.linalg.norm(e - s) + np.linalg.norm(wrist - e)))
+        length = float(np.linalg.norm(e - s) + np.linalg.norm(wrist - e))
+        arms[hand] = Arm(context.sweep.joint_positions[shoulder], length)
     return arms
 
 
@@ -448,16 +443,6 @@ class Step:
         return float(np.linalg.norm(self.displacement))
 
 
-def _ground_speed(points: np.ndarray, dt: float, settings: ActionSettings) -> np.ndarray:
-    """Horizontal speed [m/s] of world points ``(T, 3)``, filtered like the hands'."""
-    window = max(5, 2 * round(settings.smoothing / dt / 2) + 1)
-    if window >= len(points):
-        velocity = np.gradient(points[:, :2], dt, axis=0)
-    else:
-        velocity = savgol_filter(points[:, :2], window, 3, deriv=1, delta=dt, axis=0)
-    return np.linalg.norm(velocity, axis=1)
-
-
 def find_steps(trajectories: PointTrajectories, settings: ActionSettings) -> list[Step]:
     """Every step of both feet, in time order: a foot supports the body while it is within
     ``contact_height`` of its lowest and slower than ``contact_speed``; between two supports
@@ -469,7 +454,7 @@ def find_steps(trajectories: PointTrajectories, settings: ActionSettings) -> lis
         world = trajectories.points[foot]
         height = world[:, 2] - float(np.min(world[:, 2]))
         support = (height <= settings.contact_height) & (
-            _ground_speed(world, dt, settings) <= settings.contact_speed
+            _speed(world[:, :2], dt, settings) <= settings.contact_speed
         )
         for a, b in _runs(~support):
             lift, land = max(a - 1, 0), min(b, len(times) - 1)

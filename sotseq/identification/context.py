@@ -195,6 +195,7 @@ def prepare_identification(
     robot = load_robot(motion.robot)
     library = candidates if candidates is not None else load_candidates(robot)
     velocity = estimate_velocity(robot, motion, settings.window, settings.noise_std)
-    sweep = sweep_kinematics(robot, motion, library, q=velocity.q)
+    shoulders = [pair[0] for hand in library.arms if (pair := library.arm_joints(hand))]
+    sweep = sweep_kinematics(robot, motion, library, q=velocity.q, joints=shoulders)
     noise = _noise_velocities(robot, velocity, motion.n_frames, settings) / motion.dt
     return IdentificationContext(robot, library, motion, velocity, sweep, noise, settings)

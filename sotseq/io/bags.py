@@ -49,7 +49,7 @@ import stat
 import struct
 from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager, suppress
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -323,21 +323,9 @@ class BagOptions:
         max_frames: int | None = None,
         source: str | None = None,
     ) -> BagImport:
-        """:func:`read_bag` with these options."""
-        return read_bag(
-            path,
-            self.topic,
-            robot=robot,
-            source=source,
-            base_topic=self.base_topic,
-            base_frame=self.base_frame,
-            rate=self.rate,
-            joint_map=self.joint_map,
-            hold_missing=self.hold_missing,
-            ignore_extra_joints=self.ignore_extra_joints,
-            contacts=self.contacts,
-            max_frames=max_frames,
-        )
+        """:func:`read_bag` with these options (its keyword arguments of the same names)."""
+        options = {f.name: getattr(self, f.name) for f in fields(self)}
+        return read_bag(path, robot=robot, max_frames=max_frames, source=source, **options)
 
 
 # -- locating and opening ------------------------------------------------------------------------
@@ -1073,6 +1061,11 @@ def read_bag(
 ) -> BagImport:
     """Read the joint trajectory of a ROS bag as a :class:`Motion` (see the module doc).
 
+    The steps are named functions (:func:`_read`, :func:`_step`, :func:`_common_span`,
+    :func:`_grid`, :func:`interpolate_configurations`, :func:`_fill_base`,
+    :func:`_feet_contacts`); what stays here is their sequence and the report's assembly, one
+    field per line, which splitting would only scatter.
+
     Args:
         path: a ``.bag`` file, a ROS 2 bag folder (or its ``metadata.yaml``), an ``.mcap`` or a
             ``.db3`` file.
@@ -1117,39 +1110,19 @@ def read_bag(
     positions = _checked_positions(joints, stamps)
     times = (stamps - stamps[0]) / 1e9
     median = float(np.median(np.diff(stamps))) / 1e9  # of the integer stamps: exact steps
-    step = 1 / step_rate if step_rate is not None else median
     where = f"topic {joints.topic} of {name}"
-    if step_rate is None and not DT_RANGE[0] <= step <= DT_RANGE[1]:
-        raise BagError(
-            f"{where} has a median interval of {median:.6g} s, outside [{DT_RANGE[0]:g}, "
-            f"{DT_RANGE[1]:g}] s: give the rate"
-        )
+    step = _step(median, step_rate, where)
     notes: list[str] = []
     if stamp_kind == "receive":
         notes.append(f"{joints.topic}: header stamps are zero, the bag's receive times are used")
-    span = (float(times[0]), float(times[-1]))
-    base_track = None
-    if read.base is not None:
-        base_track = _BaseTrack.of(read.base, stamps[0], name)
-        span = base_track.common_span(span, joints.topic)
-        if span != (float(times[0]), float(times[-1])):
-            notes.append(
-                f"trimmed to {span[0]:.3f}–{span[1]:.3f} s, the span {read.base.topic} covers"
-            )
+    span, base_track = _common_span(read, times, stamps[0], name, notes)
     grid = _grid(times, median, step, span, where, max_frames)
     q = interpolate_configurations(
         chosen.model, times, _configurations(chosen, layout, positions), grid
     )
     base = _fill_base(chosen, q, grid, base_track, base_frame, notes)
     if base.kind == "feet":
-        contacts = chosen.default_contacts if contacts is None else contacts
-        poses = [t.name for t in read.topics if t.msgtype in BASE_TYPES]
-        if poses:
-            notes.append(
-                f"the base is placed from the feet, but the bag has pose topics ({_short(poses)}): "
-                "read one as the base with base_topic (--base-topic)"
-            )
-    gaps = _gaps(times, median)
+        contacts = _feet_contacts(read, chosen, contacts, notes)
     if read.guessed:
         notes.append(f"robot {chosen.name!r} guessed from the joint names")
     motion = make_motion(chosen, q, dt=step, contacts=tuple(contacts or ()), max_frames=max_frames)
@@ -1166,7 +1139,7 @@ def read_bag(
         frames=motion.n_frames,
         duration=motion.duration,
         trimmed=span if span != (float(times[0]), float(times[-1])) else None,
-        gaps=gaps,
+        gaps=_gaps(times, median),
         robot=chosen.source,
         robot_guessed=read.guessed,
         joints=layout.joints,
@@ -1179,6 +1152,49 @@ def read_bag(
     for note in notes:
         logger.info("%s: %s", name, note)
     return BagImport(motion, report)
+
+
+def _feet_contacts(
+    read: _Read, robot: RobotModel, contacts: Sequence[str] | None, notes: list[str]
+) -> Sequence[str]:
+    """The contacts of a motion whose base was placed from the feet (default: the robot's
+    feet); pose topics the bag has and the read did not use are noted."""
+    poses = [t.name for t in read.topics if t.msgtype in BASE_TYPES]
+    if poses:
+        notes.append(
+            f"the base is placed from the feet, but the bag has pose topics ({_short(poses)}): "
+            "read one as the base with base_topic (--base-topic)"
+        )
+    return robot.default_contacts if contacts is None else contacts
+
+
+def _step(median: float, rate: float | None, where: str) -> float:
+    """[s] the motion's step: ``1 / rate``, else the topic's median interval (in range)."""
+    if rate is not None:
+        return 1 / rate
+    if not DT_RANGE[0] <= median <= DT_RANGE[1]:
+        raise BagError(
+            f"{where} has a median interval of {median:.6g} s, outside [{DT_RANGE[0]:g}, "
+            f"{DT_RANGE[1]:g}] s: give the rate"
+        )
+    return median
+
+
+def _common_span(
+    read: _Read, times: np.ndarray, start: int, name: str, notes: list[str]
+) -> tuple[tuple[float, float], _BaseTrack | None]:
+    """The time span [s] the joints and the base topic (if any) both cover, and the base's
+    track; a trimmed span is noted."""
+    span = (float(times[0]), float(times[-1]))
+    if read.base is None:
+        return span, None
+    track = _BaseTrack.of(read.base, start, name)
+    common = track.common_span(span, read.joints.topic)
+    if common != span:
+        notes.append(
+            f"trimmed to {common[0]:.3f}–{common[1]:.3f} s, the span {read.base.topic} covers"
+        )
+    return common, track
 
 
 @dataclass(frozen=True)

@@ -8,8 +8,8 @@ benchmarks divide by.
 
 from __future__ import annotations
 
-from collections.abc import Iterable
-from dataclasses import dataclass
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -28,6 +28,8 @@ class KinematicsSweep:
         jacobians: name → ``(T, feature_dim, nv)`` ∂s/∂q at q(t) (empty if not computed).
         times: ``(T,)`` [s].
         extras: name → {key → ``(T, ...)``}, what :meth:`Task.extras` adds (gaze: the frame).
+        joint_positions: joint index → ``(T, 3)`` world position of the joints asked for
+            (``joints``: the shoulders :mod:`sotseq.human.actions` measures arms from).
     """
 
     names: tuple[str, ...]
@@ -35,6 +37,7 @@ class KinematicsSweep:
     jacobians: dict[str, np.ndarray]
     times: np.ndarray
     extras: dict[str, dict[str, np.ndarray]]
+    joint_positions: dict[int, np.ndarray] = field(default_factory=dict)
 
 
 def sweep_kinematics(
@@ -43,10 +46,12 @@ def sweep_kinematics(
     tasks: Iterable[Task],
     jacobians: bool = True,
     q: np.ndarray | None = None,
+    joints: Sequence[int] = (),
 ) -> KinematicsSweep:
     """Evaluate ``tasks`` at every frame of ``motion`` (one kinematics pass per frame).
 
-    ``q`` ``(T, nq)`` replaces the motion's configurations (e.g. the smoothed ones).
+    ``q`` ``(T, nq)`` replaces the motion's configurations (e.g. the smoothed ones);
+    ``joints``: joint indices whose world positions the same pass records.
     """
     tasks = list(tasks)
     configurations = motion.q if q is None else q
@@ -61,8 +66,11 @@ def sweep_kinematics(
         for t in tasks
     }
     extras = {name: value for name, value in extras.items() if value}
+    positions = {j: np.empty((n_frames, 3)) for j in joints}
     for k, configuration in enumerate(configurations):
         state.update(configuration)
+        for j, trajectory in positions.items():
+            trajectory[k] = state.data.oMi[j].translation
         for task in tasks:
             features[task.name][k] = task.feature(state)
             if jacobians:
@@ -76,4 +84,5 @@ def sweep_kinematics(
         jacobians=stacked,
         times=np.arange(n_frames) * motion.dt,
         extras=extras,
+        joint_positions=positions,
     )
