@@ -48,6 +48,10 @@ class RecognisedTask:
             motion does not determine, with the reason (``target[i]``: one joint of a posture
             reference; :mod:`sotseq.identification.plausibility`): the document writes
             ``null`` for them.
+        convention: the error convention that fitted (``world``: the feature minus its
+            target; ``body-log``: a frame position as pink's ``FrameTask`` drives it, the
+            target's rotation in ``parameters`` as target_rotation_x/y/z [rad];
+            :mod:`sotseq.tasks.frame_position_task`).
     """
 
     name: str
@@ -66,6 +70,7 @@ class RecognisedTask:
     target_direction: np.ndarray | None = None
     parameters: dict[str, float] = field(default_factory=dict)
     unidentifiable: dict[str, str] = field(default_factory=dict)
+    convention: str = "world"
     fit: TaskFit | None = field(default=None, repr=False, compare=False)
 
     @property
@@ -77,7 +82,8 @@ class RecognisedTask:
             duration = sum(self.parameters[k] for k in ("t1", "t2", "t3"))
             along = " along its path" if self.model == "minimum-jerk-path" else ""
             return f"min-jerk{along} from {self.parameters['t0']:.2f} s over {duration:.2f} s"
-        return f"λ={self.gain:.2f}/s"
+        convention = " (body-log)" if self.convention != "world" else ""
+        return f"λ={self.gain:.2f}/s{convention}"
 
 
 @dataclass(frozen=True)
@@ -166,6 +172,7 @@ def _stack_json_task(task: RecognisedTask) -> dict[str, Any]:
         else [None if f"target[{i}]" in unknown else float(x) for i, x in enumerate(task.target)],
         "gain": None if "gain" in unknown else float(task.gain),
         "model": task.model,
+        "error_convention": task.convention,
         "residual_rms": float(task.residual_rms),
         "r2": float(task.r2),
         "explained": float(task.explained),

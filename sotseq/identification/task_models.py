@@ -25,7 +25,8 @@ from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
-from scipy.optimize import minimize_scalar
+from scipy.optimize import least_squares, minimize_scalar
+from scipy.spatial.transform import Rotation
 
 MIN_GAIN_DURATIONS = 0.5  # the smallest gain fitted is this many inverse window durations
 MAX_GAIN = 100.0  # [1/s]
@@ -46,7 +47,9 @@ class TaskFit:
         r2: coefficient of determination 1 − SS_res/SS_tot (nan without motion).
         parameters: the model's own parameter vector.
         details: the model's named parameters (second-order: kp, kd, zeta; minimum-jerk:
-            t0…t3, K1…K3).
+            t0…t3, K1…K3; ``body-log``: the target's rotation vector target_rotation_x/y/z).
+        convention: the error convention fitted (``world``: the feature itself;
+            ``body-log``: :class:`FrameLogExponentialModel`, ``start`` is then e(t₀)).
     """
 
     model: str
@@ -58,6 +61,7 @@ class TaskFit:
     r2: float
     parameters: np.ndarray = field(repr=False)
     details: dict[str, float] = field(default_factory=dict)
+    convention: str = "world"
 
     @property
     def relative_residual(self) -> float:
@@ -549,8 +553,9 @@ class MinimumJerkPathModel:
         return self._along(y, self._arc_length(y), self.progress(fit, times))
 
 
-def information_criterion(fit: TaskFit, model: TaskModel, samples: int, dim: int) -> float:
-    """BIC of a fit: n ln(SS_res / n) + k ln n, n the *effective* number of samples.
+def information_criterion(fit: TaskFit, parameters: int, samples: int) -> float:
+    """BIC of a fit with k ``parameters``: n ln(SS_res / n) + k ln n, n the *effective*
+    number of samples.
 
     Smoothed trajectories have correlated residuals; ``samples`` should count independent
     ones (frames / filter window, times the dimension), or any extra parameter "explains"
@@ -558,7 +563,7 @@ def information_criterion(fit: TaskFit, model: TaskModel, samples: int, dim: int
     """
     n = max(samples, 2)
     mean_square = max(fit.residual_rms**2, 1e-18 * max(fit.amplitude_rms**2, 1e-300))
-    return n * np.log(mean_square) + model.parameter_count(dim) * np.log(n)
+    return n * np.log(mean_square) + parameters * np.log(n)
 
 
 ADEQUATE_CHI = 2.0  # an exponential fit this close to its expected residual is kept as it is
@@ -599,12 +604,15 @@ class SelectingModel:
             if expected > 0 and first.residual_rms <= ADEQUATE_CHI * expected:
                 return first
         samples = round(y.size / self.correlation)
-        scored = [(information_criterion(first, self.models[0], samples, y.shape[1]), first)]
+        dim = y.shape[1]
+        scored = [
+            (information_criterion(first, self.models[0].parameter_count(dim), samples), first)
+        ]
         for model in self.models[1:]:
             fit = model.fit(times, y)
             if fit.amplitude_rms == 0:  # too few samples for this model: it did not fit
                 continue
-            scored.append((information_criterion(fit, model, samples, y.shape[1]), fit))
+            scored.append((information_criterion(fit, model.parameter_count(dim), samples), fit))
         return min(scored, key=lambda pair: pair[0])[1]
 
     def predict(self, fit: TaskFit, times: np.ndarray) -> np.ndarray:
@@ -689,3 +697,124 @@ class GazeExponentialModel:
             r2=1.0 - cost / total if total > 0 else float("nan"),
             parameters=result.x,
         )
+
+
+def _so3_log(rotations: np.ndarray) -> np.ndarray:
+    """log₃ of rotations ``(T, 3, 3)`` → rotation vectors ``(T, 3)`` (angles below π)."""
+    cos = np.clip((np.trace(rotations, axis1=-2, axis2=-1) - 1.0) / 2.0, -1.0, 1.0)
+    angle = np.arccos(cos)
+    skew = np.stack(
+        [
+            rotations[:, 2, 1] - rotations[:, 1, 2],
+            rotations[:, 0, 2] - rotations[:, 2, 0],
+            rotations[:, 1, 0] - rotations[:, 0, 1],
+        ],
+        axis=-1,
+    )
+    small = angle < 1e-6
+    factor = np.where(
+        small, 0.5 + angle**2 / 12.0, angle / (2.0 * np.sin(np.where(small, 1.0, angle)))
+    )
+    return skew * factor[:, None]
+
+
+def body_log_translation(
+    target_position: np.ndarray,
+    target_rotation: np.ndarray,
+    positions: np.ndarray,
+    rotations: np.ndarray,
+) -> np.ndarray:
+    """The translation part of log₆(T(t)⁻¹ T*) ``(T, 3)``: pink's (and mink's) ``FrameTask``
+    error, the body-frame twist from the frame T(t) = (R(t), p(t)) to the target T* = (R*, p*).
+
+    With M = T⁻¹T* = (RᵀR*, Rᵀ(p* − p)) and ω = log₃(RᵀR*), θ = ‖ω‖, the translation of log₆ M
+    is V⁻¹(ω) Rᵀ(p* − p), V⁻¹ = I − ½[ω]× + (1 − θ sin θ / (2(1 − cos θ)))/θ² [ω]×²
+    (positions ``(T, 3)``, rotations ``(T, 3, 3)``).
+    """
+    relative = np.einsum("tji,jk->tik", rotations, target_rotation)
+    omega = _so3_log(relative)
+    local = np.einsum("tji,tj->ti", rotations, target_position - positions)
+    theta = np.linalg.norm(omega, axis=-1)
+    small = theta < 1e-4
+    safe = np.where(small, 1.0, theta)
+    coefficient = np.where(
+        small,
+        1.0 / 12.0 + theta**2 / 720.0,
+        (1.0 - safe * np.sin(safe) / (2.0 * (1.0 - np.cos(safe)))) / safe**2,
+    )
+    cross = np.cross(omega, local)
+    return local - 0.5 * cross + coefficient[:, None] * np.cross(omega, cross)
+
+
+class FrameLogExponentialModel:
+    """A frame position task under the ``body-log`` convention (pink's, mink's ``FrameTask``
+    with no orientation cost): e(t) = e(t₀) e^{−λ(t − t₀)}, e the translation of
+    log₆(T(t)⁻¹T*) (:func:`body_log_translation`).
+
+    The unknowns are the target pose T* = (R*, p*) and λ; e(t₀) is linear once they are fixed
+    (variable projection). Started from the world-aligned exponential's target and gain and
+    R* = R(t₀), refined by least squares. Residuals are in metres, like the world fit's, so
+    both are judged against the same feature noise. p* is where the frame converges (e = 0 ⇔
+    p = p*); R* shows only through the bow of the path, and is reported, not judged.
+    """
+
+    name = "exponential"
+
+    def parameter_count(self, dim: int) -> int:
+        return 3 * dim + 1  # p*, R*, e(t₀) and λ
+
+    def fit(
+        self, times: np.ndarray, positions: np.ndarray, rotations: np.ndarray, world: TaskFit
+    ) -> TaskFit:
+        t = np.asarray(times, dtype=float) - float(times[0])
+
+        def error_and_decay(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+            rotation = Rotation.from_rotvec(x[3:6]).as_matrix()
+            error = body_log_translation(x[:3], rotation, positions, rotations)
+            decay = np.exp(-np.exp(x[6]) * t)
+            start = decay @ error / max(float(decay @ decay), 1e-300)
+            return error, decay, start
+
+        def residual(x: np.ndarray) -> np.ndarray:
+            error, decay, start = error_and_decay(x)
+            return (error - decay[:, None] * start).ravel()
+
+        gain0 = world.gain if np.isfinite(world.gain) and world.gain > 0 else 1.0
+        x0 = np.concatenate(
+            [world.target, Rotation.from_matrix(rotations[0]).as_rotvec(), [np.log(gain0)]]
+        )
+        scale = np.array([0.05, 0.05, 0.05, 0.3, 0.3, 0.3, 0.3])
+        result = least_squares(residual, x0, max_nfev=100, x_scale=scale)
+        error, _, start = error_and_decay(result.x)
+        centred = error - error.mean(axis=0)
+        cost, total, n = float(np.sum(result.fun**2)), float(np.sum(centred * centred)), error.size
+        return TaskFit(
+            model=self.name,
+            target=result.x[:3].copy(),
+            gain=float(np.exp(result.x[6])),
+            start=start,
+            residual_rms=float(np.sqrt(cost / n)),
+            amplitude_rms=float(np.sqrt(total / n)),
+            r2=1.0 - cost / total if total > 0 else float("nan"),
+            parameters=result.x,
+            details=dict(
+                zip(
+                    ("target_rotation_x", "target_rotation_y", "target_rotation_z"),
+                    (float(v) for v in result.x[3:6]),
+                    strict=True,
+                )
+            ),
+            convention="body-log",
+        )
+
+    def predict_error(self, fit: TaskFit, times: np.ndarray) -> np.ndarray:
+        """e(t) = e(t₀) e^{−λ(t − t₀)} ``(T, 3)``."""
+        t = np.asarray(times, dtype=float) - float(times[0])
+        return np.exp(-fit.gain * t)[:, None] * fit.start[None, :]
+
+
+def target_rotation(fit: TaskFit) -> np.ndarray:
+    """R* ``(3, 3)`` of a ``body-log`` fit."""
+    return Rotation.from_rotvec(
+        [fit.details[f"target_rotation_{axis}"] for axis in "xyz"]
+    ).as_matrix()

@@ -24,11 +24,15 @@ from sotseq.identification.projector import _gram
 from sotseq.identification.stack import HeldConstraint, RecognisedTask
 from sotseq.identification.task_models import (
     TASK_MODELS,
+    FrameLogExponentialModel,
     GazeExponentialModel,
     TaskFit,
     TaskModel,
+    information_criterion,
+    target_rotation,
 )
-from sotseq.tasks import FrameTask, GazeTask, RelativePositionTask
+from sotseq.tasks import FramePositionTask, FrameTask, GazeTask, RelativePositionTask
+from sotseq.tasks.frame_position_task import body_log_jacobian
 from sotseq.tasks.gaze_task import batched_gaze_jacobian
 
 
@@ -111,8 +115,30 @@ class _Window:
                 )
             else:
                 fit = self.model.fit(self.times, values)
+                if isinstance(task, FramePositionTask) and "body-log" in task.conventions:
+                    fit = self._convention(name, fit)
             self._fits[key] = fit
         return self._fits[key]
+
+    def _convention(self, name: str, world: TaskFit) -> TaskFit:
+        """The better of the world-aligned fit and the ``body-log`` one of a frame position
+        (:class:`~sotseq.identification.task_models.FrameLogExponentialModel`), by
+        :func:`~sotseq.identification.task_models.information_criterion` on one sample per
+        filter window: the body-frame error must earn its three more parameters (R*). Tried
+        only when the world fit leaves more than the noise and the model tolerance explain
+        (χ > 1): an adequate world fit needs no other convention, and costs one fit.
+        Velocity-resolved stacks only (the exponential model): pink's and mink's tasks are."""
+        if self.model.name != "exponential" or world.amplitude_rms == 0:
+            return world
+        if self.chi(world, self.feature_noise(name)) <= 1.0:  # within noise and tolerance
+            return world
+        extras = self.context.sweep.extras[name]
+        model = FrameLogExponentialModel()
+        body = model.fit(self.times, self.feature(name), extras["rotation"][self.frames], world)
+        samples = round(3 * len(self.times) / max(self.context.velocity.window, 1))
+        world_score = information_criterion(world, self.model.parameter_count(3), samples)
+        body_score = information_criterion(body, model.parameter_count(3), samples)
+        return body if body_score < world_score else world
 
     def keep(self, name: str, fit: TaskFit) -> None:
         """Report ``fit`` for ``name`` (a fit made elsewhere, e.g. the posture regulariser's)."""
@@ -120,8 +146,18 @@ class _Window:
 
     def control_jacobian(self, name: str) -> np.ndarray:
         """The Jacobian projected out once ``name`` is selected: its error's at the fitted
-        target (differs from the feature's only for gaze, whose error depends on the target)."""
+        target (differs from the feature's for gaze and for a frame position fitted under
+        the ``body-log`` convention, whose errors depend on the target)."""
         task = self.context.library[name]
+        if isinstance(task, FramePositionTask) and self.fit(name).convention == "body-log":
+            fit, extras = self.fit(name), self.context.sweep.extras[name]
+            return body_log_jacobian(
+                fit.target,
+                target_rotation(fit),
+                self.context.sweep.features[name][self.coarse],
+                extras["rotation"][self.coarse],
+                extras["local_jacobian"][self.coarse],
+            )
         if not isinstance(task, GazeTask):
             return self.jacobian(name)
         extras = self.context.sweep.extras[name]
@@ -263,7 +299,8 @@ def _recognised(
         confidence = clip(1.5 − χ/2, 0, 1) · clip(R², 0, 1),
 
     χ the fit's residual over the expected residual (:meth:`_Window.chi`; a velocity-domain
-    fit carries its own). For gaze, ``target_direction`` is the unit vector from the head's
+    fit carries its own).
+    For gaze, ``target_direction`` is the unit vector from the head's
     origin at the window's last frame to the fitted point. Parameters outside their plausible
     range are listed in ``unidentifiable`` (:mod:`sotseq.identification.plausibility`).
     """
@@ -300,5 +337,6 @@ def _recognised(
         target_direction=direction,
         parameters=dict(fit.details),
         unidentifiable=unidentifiable,
+        convention=fit.convention,
         fit=fit,
     )

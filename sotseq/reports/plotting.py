@@ -13,7 +13,14 @@ import numpy as np
 
 from sotseq.human.actions import ActionReport, PointTrajectories
 from sotseq.identification import Stack
-from sotseq.identification.task_models import TASK_MODELS, MinimumJerkPathModel, TaskFit
+from sotseq.identification.task_models import (
+    TASK_MODELS,
+    FrameLogExponentialModel,
+    MinimumJerkPathModel,
+    TaskFit,
+    body_log_translation,
+    target_rotation,
+)
 from sotseq.robots.kinematics import KinematicsSweep
 from sotseq.sequences.segmentation import Segmentation
 
@@ -64,6 +71,21 @@ def window_features(stack: Stack, name: str) -> np.ndarray:
     return stack.sweep.features[name][start : start + len(stack.times)]
 
 
+def _fitted_trajectories(
+    stack: Stack, name: str, fit: TaskFit, times: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """A recognised task's observed and fitted trajectories on the stack's window: its
+    feature, or for a ``body-log`` frame position the error the controller drove (the
+    translation of log₆(T⁻¹T*)), which is what decays."""
+    observed = window_features(stack, name)
+    if fit.convention != "body-log" or stack.sweep is None:
+        return observed, TASK_MODELS[fit.model].predict(fit, times)
+    start = int(np.searchsorted(stack.sweep.times, stack.times[0] - 1e-9))
+    rotations = stack.sweep.extras[name]["rotation"][start : start + len(times)]
+    error = body_log_translation(fit.target, target_rotation(fit), observed, rotations)
+    return error, FrameLogExponentialModel().predict_error(fit, times)
+
+
 def plot_identification(stack: Stack, path: str | os.PathLike[str], title: str = "") -> Path:
     """Fits of the recognised tasks (observed vs model, paper Figs. 4–6) and the norm of the
     projected motion after the constraints and after each selection (Fig. 7)."""
@@ -78,8 +100,7 @@ def plot_identification(stack: Stack, path: str | os.PathLike[str], title: str =
         fit = task.fit
         model = TASK_MODELS.get(fit.model) if fit is not None else None
         if sweep is not None and fit is not None and model is not None and task.kind != "gaze":
-            observed = window_features(stack, task.name)
-            predicted = model.predict(fit, times)
+            observed, predicted = _fitted_trajectories(stack, task.name, fit, times)
             for d in range(min(observed.shape[1], 3)):
                 ax.plot(times, observed[:, d], ".", ms=1.5, color=f"C{d}", alpha=0.5)
                 ax.plot(times, predicted[:, d], "-", lw=1.2, color=f"C{d}")
