@@ -65,10 +65,11 @@ def identify_window(
     model) is kept when its stack explains the motion (:data:`EXPLAINED_ENOUGH`) with tasks
     that fit (:func:`_fit_share` ≥ 0.9); otherwise the minimum-jerk and second-order models
     are tried too. Among the stacks that explain the motion with tasks that fit at all
-    (:data:`FIT_SHARE_FLOOR`) the one with the fewest tasks wins — a richer model fits side
-    effects too, and must not win by adding tasks — then the better-fitting, then the simpler
-    model; if none does, the one explaining most with the best-fitting tasks. Robot logs cost
-    one identification, other motions three.
+    (:data:`FIT_SHARE_FLOOR`, and no task with confidence 0: a regulariser at χ ≥ 3 does not
+    fit, whatever share the others explain) the one with the fewest tasks wins — a richer
+    model fits side effects too, and must not win by adding tasks — then the better-fitting,
+    then the simpler model; if none does, the one explaining most with the best-fitting
+    tasks. Robot logs cost one identification, other motions three.
 
     Args:
         context: from :func:`prepare_identification`.
@@ -87,7 +88,9 @@ def identify_window(
     explaining = [
         stack
         for stack in stacks
-        if stack.unexplained <= EXPLAINED_ENOUGH and _fit_share(stack) >= FIT_SHARE_FLOOR
+        if stack.unexplained <= EXPLAINED_ENOUGH
+        and _fit_share(stack) >= FIT_SHARE_FLOOR
+        and all(t.confidence > 0 for t in stack.tasks)
     ]
     if explaining:  # the fewest tasks explaining the motion; max keeps the simplest of equals
         return max(explaining, key=lambda stack: (-len(stack.tasks), _fit_share(stack)))

@@ -147,3 +147,11 @@ def test_pinks_hands_are_found_under_its_own_convention(scenario: str, seed: int
         expected = truth[task["name"]]
         assert np.linalg.norm(np.subtract(task["target"], expected["target"])) < 0.01
         assert abs(task["gain"] - expected["decay_rate"]) < 0.1 * expected["decay_rate"]
+
+
+def test_a_stack_whose_regulariser_does_not_fit_does_not_win_by_having_fewer_tasks() -> None:
+    """pink-both-hands seed 2 at σ = 1e-3: a stack of one hand and a regulariser at confidence
+    0 once beat the exponential stack that has both hands."""
+    stack = identify_stack(generate("pink-both-hands", seed=2, noise=1e-3).motion)
+    assert {"right_hand", "left_hand"} <= set(stack.names)
+    assert all(t.confidence > 0 for t in stack.tasks)
