@@ -149,8 +149,12 @@ class _Window:
         target (differs from the feature's for gaze and for a frame position fitted under
         the ``body-log`` convention, whose errors depend on the target)."""
         task = self.context.library[name]
-        if isinstance(task, FramePositionTask) and self.fit(name).convention == "body-log":
-            fit, extras = self.fit(name), self.context.sweep.extras[name]
+        if not isinstance(task, (GazeTask, FramePositionTask)):
+            return self.jacobian(name)
+        fit, extras = self.fit(name), self.context.sweep.extras.get(name, {})
+        if isinstance(task, FramePositionTask):
+            if fit.convention != "body-log":
+                return self.jacobian(name)
             return body_log_jacobian(
                 fit.target,
                 target_rotation(fit),
@@ -158,11 +162,8 @@ class _Window:
                 extras["rotation"][self.coarse],
                 extras["local_jacobian"][self.coarse],
             )
-        if not isinstance(task, GazeTask):
-            return self.jacobian(name)
-        extras = self.context.sweep.extras[name]
         return batched_gaze_jacobian(
-            self.fit(name).target,
+            fit.target,
             extras["origin"][self.coarse],
             extras["rotation"][self.coarse],
             extras["local_jacobian"][self.coarse],
@@ -299,8 +300,7 @@ def _recognised(
         confidence = clip(1.5 − χ/2, 0, 1) · clip(R², 0, 1),
 
     χ the fit's residual over the expected residual (:meth:`_Window.chi`; a velocity-domain
-    fit carries its own).
-    For gaze, ``target_direction`` is the unit vector from the head's
+    fit carries its own). For gaze, ``target_direction`` is the unit vector from the head's
     origin at the window's last frame to the fitted point. Parameters outside their plausible
     range are listed in ``unidentifiable`` (:mod:`sotseq.identification.plausibility`).
     """

@@ -67,8 +67,14 @@ def window_features(stack: Stack, name: str) -> np.ndarray:
     """A candidate's feature ``(T, f)`` on the stack's window (its sweep covers the motion)."""
     if stack.sweep is None:
         raise ValueError("the stack carries no kinematics sweep")
+    return stack.sweep.features[name][_window_frames(stack)]
+
+
+def _window_frames(stack: Stack) -> slice:
+    """The sweep's frames of the stack's window (the sweep covers the whole motion)."""
+    assert stack.sweep is not None
     start = int(np.searchsorted(stack.sweep.times, stack.times[0] - 1e-9))
-    return stack.sweep.features[name][start : start + len(stack.times)]
+    return slice(start, start + len(stack.times))
 
 
 def _fitted_trajectories(
@@ -80,8 +86,7 @@ def _fitted_trajectories(
     observed = window_features(stack, name)
     if fit.convention != "body-log" or stack.sweep is None:
         return observed, TASK_MODELS[fit.model].predict(fit, times)
-    start = int(np.searchsorted(stack.sweep.times, stack.times[0] - 1e-9))
-    rotations = stack.sweep.extras[name]["rotation"][start : start + len(times)]
+    rotations = stack.sweep.extras[name]["rotation"][_window_frames(stack)]
     error = body_log_translation(fit.target, target_rotation(fit), observed, rotations)
     return error, FrameLogExponentialModel().predict_error(fit, times)
 
