@@ -700,9 +700,12 @@ class GazeExponentialModel:
 
 
 def _so3_log(rotations: np.ndarray) -> np.ndarray:
-    """log₃ of rotations ``(T, 3, 3)`` → rotation vectors ``(T, 3)`` (angles below π)."""
-    cos = np.clip((np.trace(rotations, axis1=-2, axis2=-1) - 1.0) / 2.0, -1.0, 1.0)
-    angle = np.arccos(cos)
+    """log₃ of rotations ``(T, 3, 3)`` → rotation vectors ``(T, 3)``, accurate at every angle.
+
+    θ = atan2(‖v‖/2, (tr R − 1)/2) with v the skew part's vector; ω = θ v/‖v‖ away from π.
+    Near π the skew part vanishes, so the axis comes from the symmetric part,
+    (R + Rᵀ)/2 − cos θ I = (1 − cos θ) a aᵀ, signed by v.
+    """
     skew = np.stack(
         [
             rotations[:, 2, 1] - rotations[:, 1, 2],
@@ -711,11 +714,25 @@ def _so3_log(rotations: np.ndarray) -> np.ndarray:
         ],
         axis=-1,
     )
+    cos = (np.trace(rotations, axis1=-2, axis2=-1) - 1.0) / 2.0
+    sin = 0.5 * np.linalg.norm(skew, axis=-1)
+    angle = np.arctan2(sin, cos)
     small = angle < 1e-6
-    factor = np.where(
-        small, 0.5 + angle**2 / 12.0, angle / (2.0 * np.sin(np.where(small, 1.0, angle)))
-    )
-    return skew * factor[:, None]
+    factor = np.where(small, 0.5 + angle**2 / 12.0, angle / (2.0 * np.where(small, 1.0, sin)))
+    omega = skew * factor[:, None]
+    near_pi = cos < -0.99
+    if np.any(near_pi):
+        r = rotations[near_pi]
+        c = cos[near_pi]
+        outer = (0.5 * (r + np.swapaxes(r, -1, -2)) - c[:, None, None] * np.eye(3)) / (
+            1.0 - c[:, None, None]
+        )
+        rows = np.arange(len(r))
+        column = np.argmax(np.diagonal(outer, axis1=-2, axis2=-1), axis=-1)
+        axis = outer[rows, :, column] / np.sqrt(outer[rows, column, column])[:, None]
+        sign = np.where(np.einsum("ti,ti->t", axis, skew[near_pi]) < 0.0, -1.0, 1.0)
+        omega[near_pi] = axis * (sign * angle[near_pi])[:, None]
+    return omega
 
 
 def body_log_translation(

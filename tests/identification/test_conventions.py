@@ -14,6 +14,7 @@ from sotseq.identification.stack import stack_to_json
 from sotseq.identification.task_models import (
     TASK_MODELS,
     FrameLogExponentialModel,
+    _so3_log,
     body_log_translation,
     target_rotation,
 )
@@ -24,8 +25,10 @@ from sotseq.tasks.frame_position_task import body_log_jacobian
 
 
 def _random_poses(seed: int, n: int) -> list[pin.SE3]:
-    np.random.seed(seed)  # pinocchio's SE3.Random draws from numpy's global generator
-    return [pin.SE3.Random() for _ in range(n)]
+    """Poses drawn from numpy (pinocchio's ``SE3.Random`` uses C++'s unseeded ``rand``)."""
+    rng = np.random.default_rng(seed)
+    return [pin.exp6(pin.Motion(rng.uniform(-1.0, 1.0, 3), rng.uniform(-3.0, 3.0, 3)))
+            for _ in range(n)]  # fmt: skip
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
@@ -37,6 +40,19 @@ def test_the_body_log_error_is_the_translation_of_pinocchios_log6(seed: int) -> 
     error = body_log_translation(target.translation, target.rotation, positions, rotations)
     expected = np.array([pin.log6(f.inverse() * target).vector[:3] for f in frames])
     np.testing.assert_allclose(error, expected, atol=1e-12)
+
+
+def test_the_rotation_log_is_accurate_up_to_a_half_turn() -> None:
+    """Near π the skew part vanishes; the angle and axis must still be exact to rounding."""
+    rng = np.random.default_rng(3)
+    axes = rng.normal(size=(400, 3))
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    angles = np.concatenate([np.pi - np.logspace(-9, -1, 200), np.logspace(-9, 0.4, 200)])
+    rotations = np.array([pin.exp3(a * t) for a, t in zip(axes, angles, strict=True)])
+    omega = _so3_log(rotations)
+    np.testing.assert_allclose(np.linalg.norm(omega, axis=1), angles, atol=1e-9)
+    back = np.array([pin.exp3(w) for w in omega])
+    np.testing.assert_allclose(back, rotations, atol=1e-12)
 
 
 @pytest.mark.parametrize("seed", [0, 1])
