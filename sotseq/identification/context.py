@@ -24,6 +24,7 @@ from sotseq.motion import Motion
 from sotseq.robots.candidates import CandidateLibrary, load_candidates
 from sotseq.robots.kinematics import KinematicsSweep, sweep_kinematics
 from sotseq.robots.model import RobotModel, load_robot
+from sotseq.threads import single_blas_thread
 
 AUTO_MODEL = "auto"  # settings.model choosing a task model per window
 
@@ -182,6 +183,7 @@ def _noise_velocities(
     return noise  # per sample; divide by dt for [rad/s]
 
 
+@single_blas_thread
 def prepare_identification(
     motion: Motion,
     candidates: CandidateLibrary | None = None,

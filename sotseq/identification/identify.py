@@ -45,12 +45,14 @@ from sotseq.identification.stack import HeldConstraint, Stack
 from sotseq.identification.window import _held_constraints, _recognised, _Window
 from sotseq.motion import Motion
 from sotseq.robots.candidates import CandidateLibrary
+from sotseq.threads import single_blas_thread
 
 MIN_FRAMES = 10  # fewer frames cannot show a decay, whatever the filter
 EXPLAINED_ENOUGH = 0.05  # an exponential stack leaving less of the motion than this is kept
 FIT_SHARE_FLOOR = 0.5  # a stack whose tasks fit worse than this explains nothing
 
 
+@single_blas_thread
 def identify_window(
     context: IdentificationContext,
     start: int = 0,

@@ -28,6 +28,8 @@ import numpy as np
 from scipy.optimize import least_squares, minimize_scalar
 from scipy.spatial.transform import Rotation
 
+from sotseq.tasks.rotations import so3_log
+
 MIN_GAIN_DURATIONS = 0.5  # the smallest gain fitted is this many inverse window durations
 MAX_GAIN = 100.0  # [1/s]
 GRID_POINTS = 24
@@ -699,42 +701,6 @@ class GazeExponentialModel:
         )
 
 
-def _so3_log(rotations: np.ndarray) -> np.ndarray:
-    """log₃ of rotations ``(T, 3, 3)`` → rotation vectors ``(T, 3)``, accurate at every angle.
-
-    θ = atan2(‖v‖/2, (tr R − 1)/2) with v the skew part's vector; ω = θ v/‖v‖ away from π.
-    Near π the skew part vanishes, so the axis comes from the symmetric part,
-    (R + Rᵀ)/2 − cos θ I = (1 − cos θ) a aᵀ, signed by v.
-    """
-    skew = np.stack(
-        [
-            rotations[:, 2, 1] - rotations[:, 1, 2],
-            rotations[:, 0, 2] - rotations[:, 2, 0],
-            rotations[:, 1, 0] - rotations[:, 0, 1],
-        ],
-        axis=-1,
-    )
-    cos = (np.trace(rotations, axis1=-2, axis2=-1) - 1.0) / 2.0
-    sin = 0.5 * np.linalg.norm(skew, axis=-1)
-    angle = np.arctan2(sin, cos)
-    small = angle < 1e-6
-    factor = np.where(small, 0.5 + angle**2 / 12.0, angle / (2.0 * np.where(small, 1.0, sin)))
-    omega = skew * factor[:, None]
-    near_pi = cos < -0.99
-    if np.any(near_pi):
-        r = rotations[near_pi]
-        c = cos[near_pi]
-        outer = (0.5 * (r + np.swapaxes(r, -1, -2)) - c[:, None, None] * np.eye(3)) / (
-            1.0 - c[:, None, None]
-        )
-        rows = np.arange(len(r))
-        column = np.argmax(np.diagonal(outer, axis1=-2, axis2=-1), axis=-1)
-        axis = outer[rows, :, column] / np.sqrt(outer[rows, column, column])[:, None]
-        sign = np.where(np.einsum("ti,ti->t", axis, skew[near_pi]) < 0.0, -1.0, 1.0)
-        omega[near_pi] = axis * (sign * angle[near_pi])[:, None]
-    return omega
-
-
 def body_log_translation(
     target_position: np.ndarray,
     target_rotation: np.ndarray,
@@ -749,7 +715,7 @@ def body_log_translation(
     (positions ``(T, 3)``, rotations ``(T, 3, 3)``).
     """
     relative = np.einsum("tji,jk->tik", rotations, target_rotation)
-    omega = _so3_log(relative)
+    omega = so3_log(relative)
     local = np.einsum("tji,tj->ti", rotations, target_position - positions)
     theta = np.linalg.norm(omega, axis=-1)
     small = theta < 1e-4

@@ -55,6 +55,7 @@ from sotseq.errors import IdentificationError
 from sotseq.identification.context import IdentificationContext
 from sotseq.tasks import FramePositionTask, Task
 from sotseq.tasks.task import KinematicState
+from sotseq.threads import single_blas_thread
 
 REFERENCE = "posture"  # the candidate whose weight the others are relative to
 LIMIT_TOLERANCE = 1e-4  # [rad] a joint this close to a position limit sits at it
@@ -126,6 +127,7 @@ def linear_error(task: Task) -> bool:
     return type(task).error is Task.error and type(task).jacobian is Task.jacobian
 
 
+@single_blas_thread
 def identify_weighted(
     context: IdentificationContext,
     contacts: Sequence[str],

@@ -1,7 +1,9 @@
 """The kinematics sweep: every candidate's feature and Jacobian at every frame, computed once.
 
-One pinocchio pass per frame (:class:`~sotseq.tasks.KinematicState`) feeds every candidate;
-the results are stacked over time so later stages work on ``(T, m, nv)`` arrays instead of
+One pinocchio pass per frame (:class:`~sotseq.tasks.KinematicArrays`: joint Jacobians once,
+the placements and Jacobians of the frames the candidates name, the CoM and its Jacobian)
+feeds every candidate; each candidate's features and Jacobians are derived from those arrays
+in numpy over the whole time axis, so later stages work on ``(T, m, nv)`` arrays instead of
 calling pinocchio again. This sweep is the floor no identifier avoids, and the reference the
 benchmarks divide by.
 """
@@ -15,7 +17,7 @@ import numpy as np
 
 from sotseq.motion import Motion
 from sotseq.robots.model import RobotModel
-from sotseq.tasks import KinematicState, Task
+from sotseq.tasks import KinematicArrays, Task
 
 
 @dataclass(frozen=True)
@@ -48,41 +50,29 @@ def sweep_kinematics(
     q: np.ndarray | None = None,
     joints: Sequence[int] = (),
 ) -> KinematicsSweep:
-    """Evaluate ``tasks`` at every frame of ``motion`` (one kinematics pass per frame).
+    """Evaluate ``tasks`` at every frame of ``motion``: one kinematics pass per frame
+    (:class:`~sotseq.tasks.KinematicArrays`: the frames every task names, the CoM if one reads
+    it), then each task's features, Jacobians and extras from those arrays over the time axis.
 
     ``q`` ``(T, nq)`` replaces the motion's configurations (e.g. the smoothed ones);
-    ``joints``: joint indices whose world positions the same pass records.
+    ``joints``: joint indices whose world positions the same pass records. Without
+    ``jacobians`` the sweep holds features only (no Jacobians, no extras).
     """
     tasks = list(tasks)
-    configurations = motion.q if q is None else q
-    n_frames = configurations.shape[0]
-    features = {t.name: np.empty((n_frames, t.feature_dim)) for t in tasks}
-    stacked = (
-        {t.name: np.empty((n_frames, t.feature_dim, robot.nv)) for t in tasks} if jacobians else {}
+    arrays = KinematicArrays(
+        robot,
+        motion.q if q is None else q,
+        frames=[f for t in tasks for f in t.frames],
+        com=any(t.reads_com for t in tasks),
+        jacobians=jacobians,
+        joints=joints,
     )
-    state = KinematicState(robot).update(configurations[0])
-    extras = {
-        t.name: {key: np.empty((n_frames, *np.shape(v))) for key, v in t.extras(state).items()}
-        for t in tasks
-    }
-    extras = {name: value for name, value in extras.items() if value}
-    positions = {j: np.empty((n_frames, 3)) for j in joints}
-    for k, configuration in enumerate(configurations):
-        state.update(configuration)
-        for j, trajectory in positions.items():
-            trajectory[k] = state.data.oMi[j].translation
-        for task in tasks:
-            features[task.name][k] = task.feature(state)
-            if jacobians:
-                stacked[task.name][k] = task.feature_jacobian(state)
-            if task.name in extras:
-                for key, value in task.extras(state).items():
-                    extras[task.name][key][k] = value
+    extras = {t.name: t.extras_over(arrays) for t in tasks} if jacobians else {}
     return KinematicsSweep(
         names=tuple(t.name for t in tasks),
-        features=features,
-        jacobians=stacked,
-        times=np.arange(n_frames) * motion.dt,
-        extras=extras,
-        joint_positions=positions,
+        features={t.name: t.features_over(arrays) for t in tasks},
+        jacobians={t.name: t.feature_jacobians_over(arrays) for t in tasks} if jacobians else {},
+        times=np.arange(arrays.n_frames) * motion.dt,
+        extras={name: value for name, value in extras.items() if value},
+        joint_positions=arrays.joint_positions,
     )

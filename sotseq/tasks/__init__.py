@@ -1,7 +1,9 @@
 """Task kinds: one class per file, registered here by their ``kind`` key.
 
-Adding a kind is one file with a :class:`~sotseq.tasks.task.Task` subclass, one line in
-:data:`TASK_KINDS`, and one line in the Jacobian finite-difference test.
+Adding a kind is one file with a :class:`~sotseq.tasks.task.Task` subclass (its per-frame
+feature and Jacobian, and the same over a motion from :class:`KinematicArrays`), one line in
+:data:`TASK_KINDS`, and one line in the Jacobian finite-difference test (the batched methods
+are checked against the per-frame ones for every registered kind).
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ from sotseq.tasks.frame_position_task import FramePositionTask
 from sotseq.tasks.gaze_task import GazeTask
 from sotseq.tasks.posture_task import PostureTask
 from sotseq.tasks.relative_position_task import RelativePositionTask
-from sotseq.tasks.task import FrameTask, KinematicState, Task
+from sotseq.tasks.task import FrameTask, KinematicArrays, KinematicState, Task
 
 TASK_KINDS: dict[str, type[Task]] = {
     cls.kind: cls
@@ -70,6 +72,7 @@ __all__ = [
     "FramePositionTask",
     "FrameTask",
     "GazeTask",
+    "KinematicArrays",
     "KinematicState",
     "PostureTask",
     "RelativePositionTask",

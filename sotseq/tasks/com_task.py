@@ -7,7 +7,7 @@ from typing import Any
 import numpy as np
 
 from sotseq.robots.model import RobotModel
-from sotseq.tasks.task import KinematicState, Task
+from sotseq.tasks.task import KinematicArrays, KinematicState, Task
 
 
 class ComTask(Task):
@@ -29,6 +29,18 @@ class ComTask(Task):
 
     def feature_jacobian(self, state: KinematicState) -> np.ndarray:
         return np.array(state.data.Jcom[self._rows])
+
+    @property
+    def reads_com(self) -> bool:
+        return True
+
+    def features_over(self, arrays: KinematicArrays) -> np.ndarray:
+        assert arrays.com is not None
+        return arrays.com[:, self._rows].copy()
+
+    def feature_jacobians_over(self, arrays: KinematicArrays) -> np.ndarray:
+        assert arrays.com_jacobian is not None
+        return arrays.com_jacobian[:, self._rows].copy()
 
     def spec(self) -> dict[str, Any]:
         return {**super().spec(), "horizontal": self.horizontal}

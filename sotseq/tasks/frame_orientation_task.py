@@ -13,7 +13,8 @@ import numpy as np
 import pinocchio as pin
 
 from sotseq.robots.model import RobotModel
-from sotseq.tasks.task import FrameTask, KinematicState
+from sotseq.tasks.rotations import so3_log, so3_log_jacobian
+from sotseq.tasks.task import FrameTask, KinematicArrays, KinematicState
 
 
 class OrientationChart:
@@ -29,6 +30,17 @@ class OrientationChart:
     def coordinates_jacobian(self, rotation: np.ndarray, angular_local: np.ndarray) -> np.ndarray:
         """∂s/∂q = Jlog₃(R₀ᵀR) J_ω, J_ω the LOCAL angular Jacobian ``(3, nv)``."""
         return np.array(pin.Jlog3(self.reference.T @ rotation)) @ angular_local
+
+    def coordinates_over(self, rotations: np.ndarray) -> np.ndarray:
+        """:meth:`coordinates` of rotations ``(T, 3, 3)`` → ``(T, 3)``."""
+        return so3_log(self.reference.T @ rotations)
+
+    def coordinates_jacobian_over(
+        self, coordinates: np.ndarray, angular_local: np.ndarray
+    ) -> np.ndarray:
+        """:meth:`coordinates_jacobian` from the coordinates ``(T, 3)`` and the LOCAL angular
+        Jacobians ``(T, 3, nv)`` → ``(T, 3, nv)``."""
+        return so3_log_jacobian(coordinates) @ angular_local
 
     def error(self, rotation: np.ndarray, target: np.ndarray) -> np.ndarray:
         """e = log₃(R*ᵀR) with R* = R₀ exp₃(target): ``(3,)`` [rad]."""
@@ -68,6 +80,13 @@ class FrameOrientationTask(FrameTask):
     def feature_jacobian(self, state: KinematicState) -> np.ndarray:
         angular = self.frame_jacobian(state, pin.LOCAL)[3:]
         return self.chart.coordinates_jacobian(self.placement(state).rotation, angular)
+
+    def features_over(self, arrays: KinematicArrays) -> np.ndarray:
+        return self.chart.coordinates_over(arrays.rotations[self.frame_index])
+
+    def feature_jacobians_over(self, arrays: KinematicArrays) -> np.ndarray:
+        angular = arrays.local_jacobian(self.frame_index)[:, 3:]
+        return self.chart.coordinates_jacobian_over(self.features_over(arrays), angular)
 
     def error(self, state: KinematicState, target: np.ndarray) -> np.ndarray:
         return self.chart.error(self.placement(state).rotation, target)

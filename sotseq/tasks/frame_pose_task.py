@@ -12,7 +12,7 @@ import pinocchio as pin
 
 from sotseq.robots.model import RobotModel
 from sotseq.tasks.frame_orientation_task import reference_chart
-from sotseq.tasks.task import FrameTask, KinematicState
+from sotseq.tasks.task import FrameTask, KinematicArrays, KinematicState
 
 
 class FramePoseTask(FrameTask):
@@ -37,6 +37,24 @@ class FramePoseTask(FrameTask):
         linear = self.frame_jacobian(state, pin.LOCAL_WORLD_ALIGNED)[:3]
         angular = self.frame_jacobian(state, pin.LOCAL)[3:]
         return np.vstack([linear, self.chart.coordinates_jacobian(placement.rotation, angular)])
+
+    def features_over(self, arrays: KinematicArrays) -> np.ndarray:
+        f = self.frame_index
+        return np.concatenate(
+            [arrays.positions[f], self.chart.coordinates_over(arrays.rotations[f])], axis=1
+        )
+
+    def feature_jacobians_over(self, arrays: KinematicArrays) -> np.ndarray:
+        f = self.frame_index
+        angular = arrays.local_jacobian(f)[:, 3:]
+        coordinates = self.chart.coordinates_over(arrays.rotations[f])
+        return np.concatenate(
+            [
+                arrays.world_jacobian(f)[:, :3],
+                self.chart.coordinates_jacobian_over(coordinates, angular),
+            ],
+            axis=1,
+        )
 
     def error(self, state: KinematicState, target: np.ndarray) -> np.ndarray:
         placement = self.placement(state)

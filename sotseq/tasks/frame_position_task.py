@@ -20,7 +20,7 @@ import numpy as np
 import pinocchio as pin
 
 from sotseq.robots.model import RobotModel
-from sotseq.tasks.task import FrameTask, KinematicState
+from sotseq.tasks.task import FrameTask, KinematicArrays, KinematicState
 
 CONVENTIONS = ("world", "body-log")
 
@@ -69,6 +69,18 @@ class FramePositionTask(FrameTask):
             "rotation": np.array(self.placement(state).rotation),
             "local_jacobian": self.frame_jacobian(state, pin.LOCAL),
         }
+
+    def features_over(self, arrays: KinematicArrays) -> np.ndarray:
+        return arrays.positions[self.frame_index].copy()
+
+    def feature_jacobians_over(self, arrays: KinematicArrays) -> np.ndarray:
+        return arrays.world_jacobian(self.frame_index)[:, :3].copy()
+
+    def extras_over(self, arrays: KinematicArrays) -> dict[str, np.ndarray]:
+        if "body-log" not in self.conventions:
+            return {}
+        f = self.frame_index
+        return {"rotation": arrays.rotations[f].copy(), "local_jacobian": arrays.local_jacobian(f)}
 
     def spec(self) -> dict[str, Any]:
         spec = super().spec()

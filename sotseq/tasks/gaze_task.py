@@ -14,7 +14,8 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from sotseq.tasks.task import FrameTask, KinematicState
+from sotseq.tasks.rotations import skew
+from sotseq.tasks.task import FrameTask, KinematicArrays, KinematicState
 
 _AXIS = np.array([1.0, 0.0, 0.0])
 _MIN_DEPTH = 1e-3  # [m] targets closer to the image plane than this are clipped to it
@@ -59,6 +60,21 @@ class GazeTask(FrameTask):
             "local_jacobian": self.frame_jacobian(state, pin.LOCAL),
         }
 
+    def features_over(self, arrays: KinematicArrays) -> np.ndarray:
+        return arrays.rotations[self.frame_index] @ _AXIS
+
+    def feature_jacobians_over(self, arrays: KinematicArrays) -> np.ndarray:
+        angular = arrays.local_jacobian(self.frame_index)[:, 3:]
+        return -(arrays.rotations[self.frame_index] @ pin.skew(_AXIS)) @ angular
+
+    def extras_over(self, arrays: KinematicArrays) -> dict[str, np.ndarray]:
+        f = self.frame_index
+        return {
+            "origin": arrays.positions[f].copy(),
+            "rotation": arrays.rotations[f].copy(),
+            "local_jacobian": arrays.local_jacobian(f),
+        }
+
     def target_in_frame(self, state: KinematicState, target: np.ndarray) -> np.ndarray:
         """c = Rᵀ(p* − o): ``(3,)`` [m]."""
         placement = self.placement(state)
@@ -92,11 +108,7 @@ def batched_gaze_jacobian(
     the same formula as :meth:`GazeTask.jacobian`, vectorised over time.
     """
     c = np.einsum("tji,tj->ti", rotations, target - origins)
-    skew = np.zeros((len(c), 3, 3))
-    skew[:, 0, 1], skew[:, 0, 2] = -c[:, 2], c[:, 1]
-    skew[:, 1, 0], skew[:, 1, 2] = c[:, 2], -c[:, 0]
-    skew[:, 2, 0], skew[:, 2, 1] = -c[:, 1], c[:, 0]
-    dc = -local_jacobians[:, :3] + skew @ local_jacobians[:, 3:]
+    dc = -local_jacobians[:, :3] + skew(c) @ local_jacobians[:, 3:]
     depth = np.maximum(c[:, 0], _MIN_DEPTH)[:, None]
     clipped = (c[:, 0] <= _MIN_DEPTH)[:, None]
     rows = []

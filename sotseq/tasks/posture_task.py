@@ -8,7 +8,7 @@ import numpy as np
 
 from sotseq.errors import CandidateLibraryError, UnknownJointError
 from sotseq.robots.model import RobotModel
-from sotseq.tasks.task import KinematicState, Task
+from sotseq.tasks.task import KinematicArrays, KinematicState, Task
 
 
 class PostureTask(Task):
@@ -47,6 +47,12 @@ class PostureTask(Task):
 
     def feature_jacobian(self, state: KinematicState) -> np.ndarray:
         return self._selection.copy()
+
+    def features_over(self, arrays: KinematicArrays) -> np.ndarray:
+        return arrays.q[:, self.idx_q]
+
+    def feature_jacobians_over(self, arrays: KinematicArrays) -> np.ndarray:
+        return np.broadcast_to(self._selection, (arrays.n_frames, *self._selection.shape))
 
     def spec(self) -> dict[str, Any]:
         return {**super().spec(), "joints": self.joints}

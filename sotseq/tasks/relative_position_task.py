@@ -13,7 +13,8 @@ import numpy as np
 import pinocchio as pin
 
 from sotseq.robots.model import RobotModel
-from sotseq.tasks.task import FrameTask, KinematicState
+from sotseq.tasks.rotations import skew
+from sotseq.tasks.task import FrameTask, KinematicArrays, KinematicState
 
 
 class RelativePositionTask(FrameTask):
@@ -43,6 +44,22 @@ class RelativePositionTask(FrameTask):
         ja = self.frame_jacobian(state, pin.LOCAL_WORLD_ALIGNED)[:3]
         wa = self.frame_jacobian(state, pin.LOCAL)[3:]
         return a.rotation.T @ (jb - ja) + pin.skew(s) @ wa
+
+    @property
+    def frames(self) -> tuple[int, ...]:
+        return (self.frame_index, self.other_index)
+
+    def features_over(self, arrays: KinematicArrays) -> np.ndarray:
+        a, b = self.frame_index, self.other_index
+        offset = arrays.positions[b] - arrays.positions[a]
+        return np.einsum("tji,tj->ti", arrays.rotations[a], offset)
+
+    def feature_jacobians_over(self, arrays: KinematicArrays) -> np.ndarray:
+        a, b = self.frame_index, self.other_index
+        rotated = np.swapaxes(arrays.rotations[a], -1, -2)
+        linear = arrays.world_jacobian(b)[:, :3] - arrays.world_jacobian(a)[:, :3]
+        angular = arrays.local_jacobian(a)[:, 3:]
+        return rotated @ linear + skew(self.features_over(arrays)) @ angular
 
     def spec(self) -> dict[str, Any]:
         return {**super().spec(), "other_frame": self.other_frame}

@@ -14,7 +14,6 @@ from sotseq.identification.stack import stack_to_json
 from sotseq.identification.task_models import (
     TASK_MODELS,
     FrameLogExponentialModel,
-    _so3_log,
     body_log_translation,
     target_rotation,
 )
@@ -22,6 +21,7 @@ from sotseq.robots.candidates import load_candidates
 from sotseq.simulation.scenarios import generate
 from sotseq.tasks import KinematicState, build_task
 from sotseq.tasks.frame_position_task import body_log_jacobian
+from sotseq.tasks.rotations import so3_log
 
 
 def _random_poses(seed: int, n: int) -> list[pin.SE3]:
@@ -49,7 +49,7 @@ def test_the_rotation_log_is_accurate_up_to_a_half_turn() -> None:
     axes /= np.linalg.norm(axes, axis=1, keepdims=True)
     angles = np.concatenate([np.pi - np.logspace(-9, -1, 200), np.logspace(-9, 0.4, 200)])
     rotations = np.array([pin.exp3(a * t) for a, t in zip(axes, angles, strict=True)])
-    omega = _so3_log(rotations)
+    omega = so3_log(rotations)
     np.testing.assert_allclose(np.linalg.norm(omega, axis=1), angles, atol=1e-9)
     back = np.array([pin.exp3(w) for w in omega])
     np.testing.assert_allclose(back, rotations, atol=1e-12)
