@@ -11,6 +11,8 @@ run, medians of ``--repeat`` calls:
 - identification / floor and the real-time factor, per model family: the strict-priority
   stack (``auto``, which keeps the exponential stack when it explains the motion), the
   second-order and minimum-jerk stacks, and the weighted-QP identifier;
+- where the strict identification's time goes (velocity estimate; all the preparation:
+  velocity, sweep and noise draws; selection and fits on the identified span);
 - time per frame, and the peak memory per frame of the strict identification (tracemalloc,
   a separate call: numpy reports its buffers to it), with the recognised tasks.
 
@@ -32,6 +34,8 @@ from timing import median_seconds
 import sotseq
 from sotseq.identification import IdentificationSettings, identify_weighted
 from sotseq.identification.context import prepare_identification
+from sotseq.identification.identify import active_span, identify_window
+from sotseq.identification.velocity import estimate_velocity
 from sotseq.robots.candidates import load_candidates
 from sotseq.robots.kinematics import sweep_kinematics
 
@@ -92,6 +96,18 @@ def measure(n_frames: int, repeat: int, families: list[str]) -> dict[str, Any]:
             "real_time_factor": motion.duration / seconds,
             "ms_per_frame": 1e3 * seconds / motion.n_frames,
         }
+    context = prepare_identification(motion)
+    span = active_span(context)
+    row["stages_s"] = {
+        "velocity": median_seconds(lambda: estimate_velocity(robot, motion), repeat),
+        "prepare (velocity, sweep, noise draws)": median_seconds(
+            lambda: prepare_identification(motion), repeat
+        ),
+        "selection and fits (strict)": median_seconds(
+            lambda: identify_window(context, *span, contacts=motion.contacts), repeat
+        ),
+    }
+    row["span_frames"] = span[1] - span[0]
     peak, stack = peak_bytes(_identifier("strict", motion))
     row["strict_peak_bytes_per_frame"] = peak / motion.n_frames
     row["strict_recognised"] = list(stack.names)  # type: ignore[attr-defined]
@@ -116,6 +132,9 @@ def main() -> None:
             f"strict peak {row['strict_peak_bytes_per_frame'] / 1024:.1f} KiB/frame, "
             f"recognised {row['strict_recognised']}"
         )
+        print(f"  identified span: {row['span_frames']} frames; stages:")
+        for stage, seconds in row["stages_s"].items():
+            print(f"    {stage}: {seconds:.4f} s")
         for family in args.families:
             f = row[family]
             print(

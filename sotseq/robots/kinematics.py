@@ -12,12 +12,15 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
 from sotseq.motion import Motion
 from sotseq.robots.model import RobotModel
 from sotseq.tasks import KinematicArrays, Task
+
+CHUNK_FRAMES = 1024  # frames swept at once (the derived arrays stay in cache)
 
 
 @dataclass(frozen=True)
@@ -54,25 +57,59 @@ def sweep_kinematics(
     (:class:`~sotseq.tasks.KinematicArrays`: the frames every task names, the CoM if one reads
     it), then each task's features, Jacobians and extras from those arrays over the time axis.
 
+    The motion is swept in chunks of :data:`CHUNK_FRAMES` frames written into the whole
+    motion's arrays, so the derived arrays stay in cache whatever its length (in one piece,
+    deriving the frame Jacobians of 16 k frames took 10× longer per frame than of 1 k).
+
     ``q`` ``(T, nq)`` replaces the motion's configurations (e.g. the smoothed ones);
     ``joints``: joint indices whose world positions the same pass records. Without
     ``jacobians`` the sweep holds features only (no Jacobians, no extras).
     """
     tasks = list(tasks)
-    arrays = KinematicArrays(
-        robot,
-        motion.q if q is None else q,
-        frames=[f for t in tasks for f in t.frames],
-        com=any(t.reads_com for t in tasks),
-        jacobians=jacobians,
-        joints=joints,
-    )
-    extras = {t.name: t.extras_over(arrays) for t in tasks} if jacobians else {}
+    configurations = motion.q if q is None else q
+    n_frames = len(configurations)
+    frames = [f for t in tasks for f in t.frames]
+    com = any(t.reads_com for t in tasks)
+    out = _SweepArrays(n_frames)
+    for start in range(0, max(n_frames, 1), CHUNK_FRAMES):
+        chunk = slice(start, min(start + CHUNK_FRAMES, n_frames))
+        arrays = KinematicArrays(robot, configurations[chunk], frames, com, jacobians, joints)
+        for task in tasks:
+            out.write(("feature", task.name), chunk, task.features_over(arrays))
+            if jacobians:
+                out.write(("jacobian", task.name), chunk, task.feature_jacobians_over(arrays))
+                for extra, value in task.extras_over(arrays).items():
+                    out.write(("extra", task.name, extra), chunk, value)
+        for joint, positions in arrays.joint_positions.items():
+            out.write(("joint", joint), chunk, positions)
+    extras: dict[str, dict[str, np.ndarray]] = {}
+    for key, value in out.arrays.items():
+        if key[0] == "extra":
+            extras.setdefault(key[1], {})[key[2]] = value
     return KinematicsSweep(
         names=tuple(t.name for t in tasks),
-        features={t.name: t.features_over(arrays) for t in tasks},
-        jacobians={t.name: t.feature_jacobians_over(arrays) for t in tasks} if jacobians else {},
-        times=np.arange(arrays.n_frames) * motion.dt,
-        extras={name: value for name, value in extras.items() if value},
-        joint_positions=arrays.joint_positions,
+        features={t.name: out.arrays[("feature", t.name)] for t in tasks},
+        jacobians={t.name: out.arrays[("jacobian", t.name)] for t in tasks} if jacobians else {},
+        times=np.arange(n_frames) * motion.dt,
+        extras=extras,
+        joint_positions={j: out.arrays[("joint", j)] for j in dict.fromkeys(joints)},
     )
+
+
+class _SweepArrays:
+    """The whole motion's arrays, filled chunk by chunk. A chunk result that is a broadcast
+    view (a constant Jacobian) stays one, over the whole motion."""
+
+    def __init__(self, n_frames: int) -> None:
+        self.n_frames = n_frames
+        self.arrays: dict[tuple[Any, ...], np.ndarray] = {}
+
+    def write(self, key: tuple[Any, ...], chunk: slice, value: np.ndarray) -> None:
+        if key not in self.arrays:
+            if value.ndim and value.strides[0] == 0 and len(value):  # constant over time
+                self.arrays[key] = np.broadcast_to(value[0], (self.n_frames, *value.shape[1:]))
+                return
+            self.arrays[key] = np.empty((self.n_frames, *value.shape[1:]), dtype=value.dtype)
+        target = self.arrays[key]
+        if target.strides[0] != 0:
+            target[chunk] = value

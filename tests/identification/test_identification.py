@@ -16,6 +16,7 @@ from sotseq.identification import (
     projected_motion_norms,
     stack_to_json,
 )
+from sotseq.identification.identify import active_span
 from sotseq.identification.replay import replay_stack
 from sotseq.motion import make_motion
 from sotseq.reports.evaluation import EvaluationReport, evaluate_identification
@@ -255,3 +256,26 @@ def test_too_short_motion_is_a_clear_error(talos, reach_motion, frames: int) -> 
     short = make_motion(talos, reach_motion.q[:frames], dt=reach_motion.dt)
     with pytest.raises(MotionError, match=rf"{frames} frames .* too few to identify"):
         identify_stack(short)
+
+
+def test_stillness_after_the_motion_changes_nothing() -> None:
+    """A converged scale motion followed by 40 s of stillness gives the stack of the motion
+    alone, identified on the same span (the stillness would dilute every statistic)."""
+    short = generate("scale", seed=0, noise=1e-3, duration=3.0).motion
+    long = generate("scale", seed=0, noise=1e-3, duration=43.0).motion
+    a, b = identify_stack(short), identify_stack(long)
+    truth = {"com_xy", "right_hand", "left_hand", "gaze", "feet_distance"}
+    assert set(a.names) == set(b.names) == truth  # (the two hands may come in either order)
+    assert b.t_end < 15.0  # the span of the movement, not the whole recording
+    for x in a.tasks:  # (a gaze point is loose along its ray)
+        y = b.tasks[b.names.index(x.name)]
+        if x.name != "gaze":
+            np.testing.assert_allclose(x.target, y.target, atol=2e-3, err_msg=x.name)
+        assert y.gain == pytest.approx(x.gain, rel=0.02), x.name
+
+
+def test_the_active_span_of_a_still_motion_is_all_of_it(talos) -> None:
+    q = np.tile(talos.reference_posture, (300, 1))
+    motion = make_motion(talos, q, dt=0.005)
+    context = prepare_identification(motion)
+    assert active_span(context) == (0, 300)

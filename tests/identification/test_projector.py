@@ -68,3 +68,21 @@ def test_significance_of_a_constant_velocity_is_closed_form() -> None:
     np.testing.assert_allclose(_displacement(velocity, dt), np.outer(times, [3.0, 4.0]))
     expected = 5.0 * np.sqrt(np.mean(times**2))
     np.testing.assert_allclose(_significance(velocity[None], dt), [expected])
+
+
+def test_the_free_joint_projector_is_the_range_projector_of_sp() -> None:
+    """Q = SP(SP)⁺ from its definition (an SVD of SP, per frame) on random constraints of a
+    6 + 8-coordinate model, the posture selecting the 8 joint coordinates or 5 of them."""
+    from sotseq.identification.regulariser import _free_joint_projector
+
+    rng = np.random.default_rng(7)
+    nv, n_frames = 14, 5
+    constraints = rng.normal(size=(n_frames, 9, nv))
+    projector = _constraint_projector([constraints], n_frames, nv, 1e-6)
+    for joints in (np.arange(6, 14), np.array([6, 8, 9, 12, 13])):
+        q = _free_joint_projector(projector, joints, 1e-6)
+        for k in range(n_frames):
+            sp = projector[k][joints]
+            u, s, _ = np.linalg.svd(sp)
+            basis = u[:, s > 1e-6 * s[0]]
+            np.testing.assert_allclose(q[k], basis @ basis.T, atol=1e-10)

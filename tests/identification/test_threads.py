@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import pytest
 from threadpoolctl import threadpool_info, threadpool_limits
 
 from sotseq.threads import single_blas_thread
@@ -24,8 +25,6 @@ def test_an_exception_still_restores_the_setting() -> None:
         raise ValueError("inside")
 
     with threadpool_limits(limits=2, user_api="blas"):
-        try:
+        with pytest.raises(ValueError, match="inside"):
             single_blas_thread(fails)()
-        except ValueError:
-            pass
         assert all(n == 2 for n in _blas_threads())

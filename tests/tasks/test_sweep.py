@@ -13,13 +13,12 @@ import pinocchio as pin
 import pytest
 
 from sotseq.motion import Motion
+from sotseq.robots import kinematics
 from sotseq.robots.candidates import load_candidates
 from sotseq.robots.kinematics import sweep_kinematics
 from sotseq.robots.model import load_robot
 from sotseq.tasks import KinematicArrays, KinematicState
 from sotseq.tasks.rotations import skew, so3_log, so3_log_jacobian
-
-ROBOTS = ["talos", "g1", "romeo"]
 
 
 def _configurations(robot_name: str, n: int, seed: int) -> np.ndarray:
@@ -34,8 +33,14 @@ def _configurations(robot_name: str, n: int, seed: int) -> np.ndarray:
     return q
 
 
-@pytest.mark.parametrize("robot_name", ROBOTS)
-def test_the_sweep_equals_the_per_frame_methods_for_every_candidate(robot_name: str) -> None:
+@pytest.mark.parametrize(
+    ("robot_name", "chunk"), [("talos", 5), ("talos", 1024), ("g1", 5), ("romeo", 7)]
+)
+def test_the_sweep_equals_the_per_frame_methods_for_every_candidate(
+    robot_name: str, chunk: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Chunks of 5 and 7 frames put chunk boundaries inside the 12 frames."""
+    monkeypatch.setattr(kinematics, "CHUNK_FRAMES", chunk)
     robot = load_robot(robot_name)
     library = list(load_candidates(robot))
     q = _configurations(robot_name, 12, seed=1)
@@ -59,6 +64,7 @@ def test_the_sweep_equals_the_per_frame_methods_for_every_candidate(robot_name: 
                     err_msg=f"{robot_name} {task.name} extra {key}, frame {k}",
                 )  # fmt: skip
     assert set(sweep.extras) == {t.name for t in library if t.extras(state)}
+    assert sweep.jacobians["posture"].strides[0] == 0  # a constant Jacobian stays a view
 
 
 def test_a_sweep_without_jacobians_gives_the_same_features() -> None:
