@@ -13,6 +13,8 @@ services:
       # No value: passed through from the shell; unset or empty, model upload/delete need no key.
       SOTSEQ_API_KEY:
       SOTSEQ_MAX_FRAMES: ${SOTSEQ_MAX_FRAMES:-120000}
+      # 2 or more: gunicorn workers, each on its own SO_REUSEPORT socket (README, "Service").
+      SOTSEQ_WORKERS: ${SOTSEQ_WORKERS:-1}
     volumes:
       - models:/data/models
     restart: unless-stopped

@@ -9,7 +9,8 @@ a body that is not JSON, not UTF-8, has ``NaN``/``Infinity`` or numbers beyond a
 integers of more than 18 digits, nests too deeply or holds too many values — so validation
 errors never carry an unrenderable value, nothing recursive meets a deep document, and a body
 costs about its numbers' float64 arrays, not Python objects.
-:class:`ParsedBodyRoute` hands that document to FastAPI.
+:class:`ParsedBodyRoute` hands that document to FastAPI. With several workers,
+:class:`SpreadConnections` has a busy worker's clients reconnect, to be spread again.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ from starlette.requests import Request
 from starlette.responses import Response
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
+from service.compute import ComputePool
 from service.responses import FiniteJSONResponse
 from sotseq.errors import SotseqError
 from sotseq.io.json_stream import JsonStreamReader
@@ -260,3 +262,36 @@ class RequestIds:
                 f"internal error; quote request id {request_id} to the operator",
                 request_id=request_id,
             )
+
+
+class SpreadConnections:
+    """With several workers: answer ``Connection: close`` while this worker's computations
+    queue, so that a busy worker's clients reconnect and the kernel spreads them again.
+
+    Each worker listens on its own ``SO_REUSEPORT`` socket and the kernel hands each new
+    connection to one of them at random; a keep-alive connection then stays with its worker
+    for as long as it lives, however busy that worker is (16 clients split 12/4 measured).
+    A worker that answers while requests wait for its compute slots (``ComputePool.waiting``)
+    closes that connection after the answer; the client's next request opens a new one,
+    which may land on an idler worker. An idle worker keeps its connections alive.
+    """
+
+    def __init__(self, app: ASGIApp, compute: ComputePool) -> None:
+        self.app, self.compute = app, compute
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+
+        async def send_closing_when_busy(message: Message) -> None:
+            if message["type"] == "http.response.start" and self.compute.waiting > 0:
+                headers = [
+                    (name, value)
+                    for name, value in message.get("headers", [])
+                    if name.lower() != b"connection"
+                ]
+                message = {**message, "headers": [*headers, (b"connection", b"close")]}
+            await send(message)
+
+        await self.app(scope, receive, send_closing_when_busy)

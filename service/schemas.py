@@ -164,6 +164,7 @@ class TrainRequest(BaseModel):
 class Health(BaseModel):
     status: Literal["ok"]
     version: str
+    worker: int = Field(description="process id of the worker that answered")
 
 
 class RobotInfo(BaseModel):

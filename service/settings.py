@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Literal
 
 from pydantic import Field, SecretStr
 from pydantic_settings import BaseSettings, SettingsConfigDict
@@ -45,6 +46,14 @@ class ServiceSettings(BaseSettings):
             50 s at 200 Hz, ~10 MB); beyond, a client sending faster than the stream's rate
             gets a "too fast" ``error`` event (a server falling behind says so) and close
             code 1013, instead of a keepalive timeout.
+        stream_pool: where a worker's streams identify their segments: ``process`` (a pool
+            of processes; the frames, segmented on the event loop, never wait for the GIL)
+            or ``thread``.
+        stream_pool_size: processes (or threads) of that pool, shared by the worker's
+            streams.
+        stream_max_identifications: identifications one stream may have waiting; beyond
+            (the threads cannot keep up with the segments it decides), an ``error`` event
+            "the server falls behind" and close code 1013.
     """
 
     # An empty variable (SOTSEQ_API_KEY= in a compose file) means unset, not an empty key.
@@ -66,3 +75,6 @@ class ServiceSettings(BaseSettings):
     stream_idle_timeout: float = Field(default=60.0, gt=0)
     stream_max_message_bytes: int = Field(default=64 * 2**10, ge=1024)
     stream_max_backlog: int = Field(default=10_000, ge=10)
+    stream_pool: Literal["process", "thread"] = "process"
+    stream_pool_size: int = Field(default=1, ge=1)
+    stream_max_identifications: int = Field(default=64, ge=1)

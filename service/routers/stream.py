@@ -1,8 +1,16 @@
 """``WS /v1/stream``: live segmentation of frames sent one by one.
 
-Frames go in (``{"t", "q"}``, then ``{"type": "end"}``); the events each frame decides come
-out at once, then a ``closed`` summary with the server-side processing times. Streams do not
-take compute slots.
+Frames go in (``{"t", "q"}``, then ``{"type": "end"}``); the events they decide come out in
+order as soon as they are ready, then a ``closed`` summary with the server-side times. Streams
+do not take compute slots.
+
+A stream never waits for an identification. Each frame is segmented on the event loop with
+:meth:`~sotseq.sequences.streaming.StreamSegmenter.push_pending` (the per-frame work only); the
+identifications the events need go to the worker's stream pool (``stream_pool_size``
+processes, or threads: ``stream_pool``; shared by its streams), and one sender per stream
+completes the events in decision order as their identifications finish and sends them. The
+events are those the synchronous segmenter decides on the same frames; only when they are sent
+changes.
 
 What a client can get wrong is answered on the stream, never by dropping it:
 
@@ -15,25 +23,38 @@ What a client can get wrong is answered on the stream, never by dropping it:
 - more than ``stream_max_backlog`` messages waiting to be processed (a burst faster than the
   server segments): a "too fast" ``error`` event, then close 1013 — messages are read as they
   come, so the connection's keepalive pings are answered meanwhile;
-- no message for ``stream_idle_timeout`` seconds: an ``error`` event, then close 1008.
+- no message for ``stream_idle_timeout`` seconds: an ``error`` event, then close 1008;
+- more than ``stream_max_identifications`` identifications waiting (the pool cannot keep up
+  with the segments the stream decides): an ``error`` event "the server falls behind", then
+  close 1013 — events are never dropped or changed to catch up;
+- an identification that fails on the client's frames: an ``error`` event in the place of its
+  event, and the stream goes on.
 
-A stream's memory is bounded: the segmenter keeps a bounded window of frames, and the
-processing times are summarised over the last :data:`TIMED_FRAMES` frames.
+A stream's memory is bounded: the segmenter keeps a bounded window of frames, at most
+``stream_max_identifications`` segments wait for identification (each holds references to
+at most ``max_segment`` seconds of frames), and the times are summarised over the last
+:data:`TIMED_FRAMES` frames and events.
 """
 
 from __future__ import annotations
 
 import asyncio
 import logging
+import multiprocessing
+import os
+import threading
 import time
 import uuid
 from collections import deque
+from concurrent.futures import BrokenExecutor, Executor, ProcessPoolExecutor, ThreadPoolExecutor
+from concurrent.futures import Future as ConcurrentFuture
 from dataclasses import dataclass
 from typing import Annotated, Any
 
 import numpy as np
 from fastapi import APIRouter, HTTPException, Query, WebSocket
 from starlette.websockets import WebSocketDisconnect
+from threadpoolctl import threadpool_limits
 
 from service.dependencies import AppSettings, ModelFolders, model_named, robot_named
 from service.middleware import ParsedBodyRoute, one_line
@@ -41,10 +62,18 @@ from service.responses import render_json
 from service.schemas import NAME_PATTERN
 from service.settings import ServiceSettings
 from sotseq.errors import SotseqError
+from sotseq.identification import IdentificationSettings
 from sotseq.io.files import parse_json
 from sotseq.motion import MAX_TIMESTAMP
+from sotseq.robots.candidates import load_candidates
+from sotseq.robots.model import load_robot
 from sotseq.sequences.sequence_model import DEFAULT_MODEL
-from sotseq.sequences.streaming import StreamSegmenter
+from sotseq.sequences.streaming import (
+    IdentifiedSegment,
+    PendingEvent,
+    SegmentIdentifier,
+    StreamSegmenter,
+)
 
 logger = logging.getLogger(__name__)
 
@@ -138,9 +167,9 @@ async def _close_with_error(websocket: WebSocket, detail: str, code: int) -> Non
     await websocket.close(code=code)
 
 
-class FrameTiming:
-    """Per-frame processing times [s]: count, mean and max of all, percentiles of the last
-    :data:`TIMED_FRAMES` (a stream's memory does not grow with its length)."""
+class Durations:
+    """Durations [s]: count, mean and max of all, percentiles of the last :data:`TIMED_FRAMES`
+    (a stream's memory does not grow with its length)."""
 
     def __init__(self) -> None:
         self.count, self.total, self.longest = 0, 0.0, 0.0
@@ -152,16 +181,42 @@ class FrameTiming:
         self.longest = max(self.longest, seconds)
         self.recent.append(seconds)
 
-    def summary(self) -> dict[str, Any]:
-        """``processing_ms``: mean, median, 99th percentile and max."""
+    def summary(self) -> dict[str, float | int]:
+        """Count, and mean, median, 99th percentile and max [ms]."""
         recent = np.array(self.recent) * 1e3 if self.recent else np.zeros(1)
         return {
-            "processing_ms": {
-                "mean": self.total / self.count * 1e3 if self.count else 0.0,
-                "p50": float(np.percentile(recent, 50)),
-                "p99": float(np.percentile(recent, 99)),
-                "max": self.longest * 1e3,
-            }
+            "count": self.count,
+            "mean": self.total / self.count * 1e3 if self.count else 0.0,
+            "p50": float(np.percentile(recent, 50)),
+            "p99": float(np.percentile(recent, 99)),
+            "max": self.longest * 1e3,
+        }
+
+
+class StreamTiming:
+    """What the ``closed`` summary reports of a stream's server-side times [ms]:
+
+    - ``processing_ms``: segmenting one frame (:meth:`StreamSegmenter.push_pending`);
+    - ``frame_ms``: server time per frame, from the message read off the socket to its
+      events queued (the processing plus any wait behind earlier messages);
+    - ``event_latency_ms``: from the deciding frame read off the socket to the event sent
+      (its identification and any waiting for the pool or for the events before it);
+    - ``identification_ms``: one identification on the pool;
+    - ``identifications_waiting_max``: most identifications waiting at once.
+    """
+
+    def __init__(self) -> None:
+        self.processing, self.frame = Durations(), Durations()
+        self.event, self.identification = Durations(), Durations()
+        self.waiting_max = 0
+
+    def summary(self) -> dict[str, Any]:
+        return {
+            "processing_ms": self.processing.summary(),
+            "frame_ms": self.frame.summary(),
+            "event_latency_ms": self.event.summary(),
+            "identification_ms": self.identification.summary(),
+            "identifications_waiting_max": self.waiting_max,
         }
 
 
@@ -245,7 +300,10 @@ class _Reader:
         idle = self.settings.stream_idle_timeout
         while True:
             try:
-                received = await asyncio.wait_for(self.websocket.receive(), timeout=idle)
+                # no task per message (as wait_for would make): messages already received
+                # are taken in one go, ahead of the segmenting of the frames before them
+                async with asyncio.timeout(idle):
+                    received = await self.websocket.receive()
             except TimeoutError:
                 detail = f"no message for {idle:g} s (stream_idle_timeout); the stream is closed"
                 self.stop(StreamEnd(detail, POLICY_VIOLATION))
@@ -257,10 +315,11 @@ class _Reader:
                 self.stop(self.overrun())
                 return
             self.received += 1
-            self.backlog.put_nowait(received)
+            self.backlog.put_nowait((received, time.perf_counter()))
 
     async def next(self) -> Any:
-        """The next message, or None once reading ended (see :attr:`closing`)."""
+        """The next message and when it was read off the socket (``time.perf_counter``), or
+        None once reading ended (see :attr:`closing`)."""
         message: asyncio.Future[Any] = asyncio.ensure_future(self.backlog.get())
         await asyncio.wait({message, self.closing}, return_when=asyncio.FIRST_COMPLETED)
         if self.closing.done():  # stop at once: a backlog is not worked through
@@ -269,28 +328,230 @@ class _Reader:
         return message.result()
 
 
-async def _send_events(websocket: WebSocket, events: list[Any]) -> None:
-    for event in events:
-        await _send(websocket, event.to_json())
+@dataclass(frozen=True)
+class _Outgoing:
+    """One answer on its way out: a decided event (``pending``, with the future of its
+    identification if it needs one) or a ready ``document`` (an error event)."""
+
+    received: float  # perf_counter when the message that caused it was read off the socket
+    pending: PendingEvent | None = None
+    identification: ConcurrentFuture[tuple[IdentifiedSegment, float]] | None = None
+    document: dict[str, Any] | None = None
+
+
+def _identify_timed(
+    identifier: SegmentIdentifier, pending: PendingEvent
+) -> tuple[IdentifiedSegment, float]:
+    """On a pool thread: the identification of ``pending`` and how long it took [s]."""
+    began = time.perf_counter()
+    return identifier.identify(pending), time.perf_counter() - began
+
+
+IdentifierKey = tuple[str, tuple[str, ...], tuple[str, ...], float, IdentificationSettings]
+_IDENTIFIERS: dict[IdentifierKey, SegmentIdentifier] = {}  # in a pool process: built once
+
+
+def identifier_key(segmenter: StreamSegmenter) -> IdentifierKey:
+    """What a pool process rebuilds a stream's identifier from (a registry robot, its default
+    candidates): a few names and numbers to send with each job instead of the robot."""
+    identifier = segmenter.identifier
+    return (
+        identifier.robot.source or identifier.robot.name,
+        identifier.contacts,
+        identifier.effectors,
+        identifier.dt,
+        identifier.settings,
+    )
+
+
+def _identify_in_process(
+    key: IdentifierKey, pending: PendingEvent
+) -> tuple[IdentifiedSegment, float]:
+    """In a pool process: the identification of ``pending`` with the identifier of ``key``."""
+    began = time.perf_counter()
+    identifier = _IDENTIFIERS.get(key)
+    if identifier is None:
+        robot_name, contacts, effectors, dt, settings = key
+        robot = load_robot(robot_name)
+        library = load_candidates(robot)
+        identifier = SegmentIdentifier(robot, library, settings, contacts, effectors, dt)
+        _IDENTIFIERS[key] = identifier
+    return identifier.identify(pending), time.perf_counter() - began
+
+
+def start_pool_process(blas_threads: int, parent: int) -> None:
+    """A pool process's start: BLAS held to ``blas_threads``, the library imported, and a
+    watch on the worker that started it (process id ``parent``, given by the worker: it may
+    be gone before this runs): a worker killed (gunicorn's timeout, ``kill -9``) cannot shut
+    its pool down, and its pool process would otherwise live on, orphaned."""
+    threadpool_limits(limits=blas_threads, user_api="blas")
+
+    def exit_with_parent() -> None:
+        while os.getppid() == parent:
+            time.sleep(1.0)
+        os._exit(0)
+
+    threading.Thread(target=exit_with_parent, name="sotseq-parent-watch", daemon=True).start()
+    load_robot("talos")
+
+
+def stream_pool(settings: ServiceSettings) -> Executor:
+    """The pool a worker's streams identify their segments on (``stream_pool``)."""
+    if settings.stream_pool == "thread":
+        return ThreadPoolExecutor(settings.stream_pool_size, thread_name_prefix="sotseq-stream")
+    return ProcessPoolExecutor(
+        settings.stream_pool_size,
+        mp_context=multiprocessing.get_context("spawn"),  # no fork of a threaded server
+        initializer=start_pool_process,
+        initargs=(settings.blas_threads, os.getpid()),
+    )
+
+
+class _Sender:
+    """Sends a stream's answers in order: each decided event once its identification is done
+    (completed in decision order), each error event in its place. The frame path only
+    :meth:`queue` s; identifications run on ``pool``, at most ``limit`` waiting."""
+
+    def __init__(
+        self,
+        websocket: WebSocket,
+        segmenter: StreamSegmenter,
+        pool: Executor,
+        limit: int,
+        timing: StreamTiming,
+    ) -> None:
+        self.websocket, self.segmenter, self.pool = websocket, segmenter, pool
+        self.limit, self.timing = limit, timing
+        self.outbox: asyncio.Queue[_Outgoing | None] = asyncio.Queue()
+        self.waiting: set[ConcurrentFuture[Any]] = set()  # identifications not yet sent
+        self.failure: StreamEnd | None = None  # a defect of ours: the stream must close
+        self.key = identifier_key(segmenter)
+
+    def submit(self, pending: PendingEvent) -> ConcurrentFuture[tuple[IdentifiedSegment, float]]:
+        """The identification of ``pending`` on the pool (a broken pool is replaced for the
+        worker's next streams, and this stream ends with an internal error)."""
+        try:
+            if isinstance(self.pool, ProcessPoolExecutor):
+                return self.pool.submit(_identify_in_process, self.key, pending)
+            return self.pool.submit(_identify_timed, self.segmenter.identifier, pending)
+        except BrokenExecutor:
+            self._renew_pool()
+            raise
+
+    def _renew_pool(self) -> None:
+        """A pool process died (killed, out of memory): a new pool for the next streams."""
+        state = self.websocket.app.state
+        if state.stream_pool is self.pool:
+            logger.error("the stream pool broke; starting a new one")
+            state.stream_pool = stream_pool(state.settings)
+            state.stream_pool.submit(int)
+
+    def queue_events(self, pending: list[PendingEvent], received: float) -> StreamEnd | None:
+        """Queue decided events, their identifications submitted to the pool; why the stream
+        must close if more than ``limit`` identifications would wait."""
+        for event in pending:
+            identification = None
+            if event.needs_identification:
+                if len(self.waiting) >= self.limit:
+                    return StreamEnd(
+                        f"the server falls behind the stream: {len(self.waiting)} "
+                        "identifications wait (stream_max_identifications); the stream is "
+                        "closed, retry later",
+                        TRY_AGAIN_LATER,
+                    )
+                identification = self.submit(event)
+                self.waiting.add(identification)
+                self.timing.waiting_max = max(self.timing.waiting_max, len(self.waiting))
+            self.outbox.put_nowait(_Outgoing(received, event, identification))
+        return None
+
+    def queue_document(self, document: dict[str, Any], received: float) -> None:
+        self.outbox.put_nowait(_Outgoing(received, document=document))
+
+    def finish(self) -> None:
+        """No more answers: :meth:`run` returns once the queued ones are sent."""
+        self.outbox.put_nowait(None)
+
+    def cancel(self) -> None:
+        """Identifications not started are dropped (running ones finish on the pool)."""
+        for identification in self.waiting:
+            identification.cancel()
+
+    async def run(self, on_failure: Any) -> None:
+        while (outgoing := await self.outbox.get()) is not None:
+            document = outgoing.document
+            if outgoing.pending is not None:
+                try:
+                    document = await self._complete(outgoing)
+                except Exception:  # a defect, not the client's: say so, log it, end the stream
+                    stream_id = uuid.uuid4().hex
+                    logger.exception("stream %s failed", stream_id)
+                    detail = f"internal error; the stream is closed (quote stream id {stream_id})"
+                    self.failure = StreamEnd(detail, INTERNAL_ERROR)
+                    on_failure(self.failure)
+                    return
+            assert document is not None
+            try:
+                await _send(self.websocket, document)
+            except (WebSocketDisconnect, OSError):  # the client went away
+                on_failure(None)
+                return
+            if outgoing.pending is not None:
+                self.timing.event.add(time.perf_counter() - outgoing.received)
+
+    async def _complete(self, outgoing: _Outgoing) -> dict[str, Any]:
+        pending, identification = outgoing.pending, outgoing.identification
+        assert pending is not None
+        identified = None
+        if identification is not None:
+            try:
+                identified, seconds = await asyncio.wrap_future(identification)
+            except SotseqError as exc:  # the client's frames cannot be identified
+                self.segmenter.skip(pending)
+                return {"type": "error", "detail": one_line(str(exc))}
+            except BrokenExecutor:
+                self._renew_pool()
+                raise
+            finally:
+                self.waiting.discard(identification)
+            self.timing.identification.add(seconds)
+        return self.segmenter.complete(pending, identified).to_json()
 
 
 async def _serve_stream(
     websocket: WebSocket, segmenter: StreamSegmenter, settings: ServiceSettings
 ) -> None:
-    """Receive frames until ``end`` or disconnect; answer each with the events it decides.
+    """Receive frames until ``end`` or disconnect; answer with the events they decide, in
+    order, each once identified (:class:`_Sender`).
 
     A malformed message is an ``error`` event and the stream goes on; a defect of ours closes
     it with a stream id in the log. See the module doc for what else ends a stream.
     """
     reader = _Reader(websocket, settings, segmenter.dt)
-    timing = FrameTiming()
-    task = asyncio.create_task(reader.run())
+    timing = StreamTiming()
+    sender = _Sender(
+        websocket,
+        segmenter,
+        websocket.app.state.stream_pool,
+        settings.stream_max_identifications,
+        timing,
+    )
+    reading = asyncio.create_task(reader.run())
+    sending = asyncio.create_task(sender.run(reader.stop))
     try:
-        while (received := await reader.next()) is not None:
+        while (next_message := await reader.next()) is not None:
+            received, read_at = next_message
             try:
                 message = read_message(received, settings.stream_max_message_bytes)
                 if message.get("type") == "end":
-                    await _send_events(websocket, await asyncio.to_thread(segmenter.close))
+                    overflow = sender.queue_events(segmenter.close_pending(), read_at)
+                    if overflow is not None:
+                        reader.stop(overflow)
+                        break
+                    sender.finish()
+                    await sending
+                    if sender.failure is not None:
+                        break
                     await _send(
                         websocket, {"type": "closed", "frames": segmenter.n, **timing.summary()}
                     )
@@ -298,19 +559,26 @@ async def _serve_stream(
                     return
                 t, q = frame_of(message)
                 began = time.perf_counter()
-                events = await asyncio.to_thread(segmenter.push, t, q)
-                timing.add(time.perf_counter() - began)
-                await _send_events(websocket, events)
+                pending = segmenter.push_pending(t, q)
+                timing.processing.add(time.perf_counter() - began)
+                overflow = sender.queue_events(pending, read_at)
+                timing.frame.add(time.perf_counter() - read_at)
+                if overflow is not None:
+                    reader.stop(overflow)
+                    break
             except SotseqError as exc:
-                await _send(websocket, {"type": "error", "detail": one_line(str(exc))})
+                sender.queue_document({"type": "error", "detail": one_line(str(exc))}, read_at)
             except Exception:  # a defect, not the client's: say so, log it, end the stream
                 stream_id = uuid.uuid4().hex
                 logger.exception("stream %s failed", stream_id)
                 detail = f"internal error; the stream is closed (quote stream id {stream_id})"
-                await _close_with_error(websocket, detail, INTERNAL_ERROR)
-                return
-        reason = reader.closing.result()
+                reader.stop(StreamEnd(detail, INTERNAL_ERROR))
+                break
+        reason = reader.closing.result() if reader.closing.done() else None
+        sending.cancel()
         if reason is not None:
             await _close_with_error(websocket, reason.detail, reason.code)
     finally:
-        task.cancel()
+        reading.cancel()
+        sending.cancel()
+        sender.cancel()

@@ -20,6 +20,16 @@ Per frame the work is one ``pinocchio.difference`` and two filter dot products; 
 identifications run on the segment's own frames only (a short motion each), so the cost does
 not grow with the length of the stream. The joint noise σ is estimated from the first second
 and then held, as is the noise floor of the boundary test.
+
+Deciding and identifying are separable, so that a live stream never waits for an
+identification: :meth:`StreamSegmenter.push_pending` does the per-frame work only and returns
+the events it decided as :class:`PendingEvent` s, whose frames are a snapshot (references to
+the frames received, never copied or changed afterwards). :meth:`StreamSegmenter.identify`
+identifies one of them — a pure function of the pending event and of the segmenter's fixed
+configuration, safe to run on another thread while frames keep being pushed — and
+:meth:`StreamSegmenter.complete` turns it, in decision order, into its :class:`StreamEvent`
+(the label's forward filter runs there, over the segments completed so far).
+:meth:`StreamSegmenter.push` is the three in line, and decides exactly the same events.
 """
 
 from __future__ import annotations
@@ -34,6 +44,7 @@ from scipy.signal import savgol_coeffs, savgol_filter
 
 from sotseq.errors import MotionError
 from sotseq.identification import (
+    IdentificationSettings,
     Stack,
     identify_window,
     prepare_identification,
@@ -73,6 +84,93 @@ class StreamEvent:
         if self.stack is not None:
             document["stack"] = stack_to_json(self.stack)
         return document
+
+
+@dataclass(frozen=True)
+class PendingEvent:
+    """An event decided by :meth:`StreamSegmenter.push_pending`, before its identification.
+
+    Attributes:
+        index: its place in the stream's events (0, 1, …): events complete in this order.
+        type: ``segment_started``, ``label`` or ``segment_ended``.
+        t: [s] stream time it was decided at.
+        t_start: [s] start of its segment.
+        t_end: [s] last frame of its segment (``segment_ended``).
+        frames: ``(n, nq)`` configurations (one array per frame, shared with the segmenter,
+            never changed) of the short motion to identify; ``None`` when there is nothing to
+            identify (``segment_started``).
+        start: first frame of the segment in ``frames``.
+        stop: end (exclusive) of the segment in ``frames``.
+        noise_std: [rad] joint noise σ the identification assumes.
+        labelled: for ``segment_ended``, whether the segment had been labelled (its label
+            event comes before it).
+    """
+
+    index: int
+    type: str
+    t: float
+    t_start: float
+    t_end: float | None = None
+    frames: tuple[np.ndarray, ...] | None = None
+    start: int = 0
+    stop: int = 0
+    noise_std: float = 0.0
+    labelled: bool = False
+
+    @property
+    def needs_identification(self) -> bool:
+        return self.frames is not None
+
+
+@dataclass(frozen=True)
+class IdentifiedSegment:
+    """What :meth:`StreamSegmenter.identify` found on a pending event's frames.
+
+    Attributes:
+        stack: the stack recognised on the segment's frames (targets and gains fitted).
+        features: the segment's feature vector for the sequence model
+            (:func:`~sotseq.sequences.segmentation.segment_features`).
+    """
+
+    stack: Stack
+    features: np.ndarray
+
+
+@dataclass(frozen=True)
+class SegmentIdentifier:
+    """Identifies pending events' segments: the fixed configuration of a stream only, so it
+    can run on any thread, or be rebuilt in another process.
+
+    Args:
+        robot: the robot of the stream.
+        library: the candidate library.
+        settings: identification settings (``noise_std`` comes with each pending event).
+        contacts: candidate names held in contact.
+        effectors: the sequence model's effectors (they make the segment features).
+        dt: [s] frame period.
+    """
+
+    robot: RobotModel
+    library: CandidateLibrary
+    settings: IdentificationSettings
+    contacts: tuple[str, ...]
+    effectors: tuple[str, ...]
+    dt: float
+
+    def identify(self, pending: PendingEvent) -> IdentifiedSegment:
+        """Identify ``pending``'s segment on its own frames (a short motion).
+
+        Raises:
+            ValueError: the event has nothing to identify.
+        """
+        if pending.frames is None:
+            raise ValueError(f"a {pending.type} event has nothing to identify")
+        motion = make_motion(self.robot, np.array(pending.frames), self.dt)
+        settings = replace(self.settings, noise_std=pending.noise_std)
+        context = prepare_identification(motion, self.library, settings)
+        stack = identify_window(context, pending.start, pending.stop, contacts=self.contacts)
+        features = segment_features(context, stack, pending.start, pending.stop, self.effectors)
+        return IdentifiedSegment(stack, features)
 
 
 class StreamSegmenter:
@@ -116,6 +214,14 @@ class StreamSegmenter:
         self.library.check(list(contacts))
         self.joint_names = list(joint_names) if joint_names is not None else None
         self.contacts = tuple(contacts)
+        self.identifier = SegmentIdentifier(
+            robot,
+            self.library,
+            self.settings.identification,
+            self.contacts,
+            tuple(model.effectors),
+            self.dt,
+        )
         width = len(self.joint_names) + robot.root_nq if self.joint_names else robot.nq
         self.width = width
         self.window = _window_samples(self.settings.identification.window, dt, 10**9)
@@ -139,6 +245,9 @@ class StreamSegmenter:
         self.rise: dict[int, float] = {}
         self.start = 0  # frame where the current segment starts
         self.labelled = False
+        self.decided_events = 0  # pending events returned so far
+        # completion state: touched by complete() only (in decision order)
+        self.completed = 0  # pending events completed so far
         self.features: list[np.ndarray] = []
         self.current: tuple[str, float] | None = None
         self.closed = False
@@ -171,7 +280,27 @@ class StreamSegmenter:
         return value
 
     def push(self, t: float, q: Any) -> list[StreamEvent]:
-        """Add one frame; return the events it lets the segmenter decide.
+        """Add one frame; return the events it lets the segmenter decide, identified.
+
+        :meth:`push_pending`, then :meth:`complete` of each event, in line.
+
+        Raises:
+            MotionError: the frame is malformed or off the stream's period; it is not added
+                and the stream goes on.
+        """
+        return [self.complete(pending) for pending in self.push_pending(t, q)]
+
+    def close(self) -> list[StreamEvent]:
+        """End of stream: label the last segment if still pending and end it (identified)."""
+        return [self.complete(pending) for pending in self.close_pending()]
+
+    def push_pending(self, t: float, q: Any) -> list[PendingEvent]:
+        """Add one frame; return the events it lets the segmenter decide, not yet identified.
+
+        The per-frame work only (the same at every frame once the noise is calibrated, at
+        the first second): no identification runs here. Pass each returned event, in order,
+        to :meth:`complete` (after :meth:`identify`, on any thread, if it
+        :attr:`~PendingEvent.needs_identification`).
 
         Raises:
             MotionError: the frame is malformed or off the stream's period; it is not added
@@ -252,7 +381,7 @@ class StreamSegmenter:
         for k in range(self.decided):
             self.rise[k] = float(values[k])
 
-    def _advance(self) -> list[StreamEvent]:
+    def _advance(self) -> list[PendingEvent]:
         calibration = max(round(NOISE_ESTIMATION_TIME / self.dt), 4 * self.window + 1)
         if self.noise_std is None:
             if self.n < calibration:
@@ -272,10 +401,10 @@ class StreamSegmenter:
         self.decided = k + 1
         return self._judge(k)
 
-    def _judge(self, k: int) -> list[StreamEvent]:
+    def _judge(self, k: int) -> list[PendingEvent]:
         """Events once the rise at frame ``k`` is known: a peak at k − 1, a label due."""
         self.running_max = max(self.running_max, self.rise[k])
-        events: list[StreamEvent] = []
+        events: list[PendingEvent] = []
         peak = k - 1
         if (
             peak >= self.edge
@@ -293,71 +422,127 @@ class StreamSegmenter:
 
     # -- identification ------------------------------------------------------------------------
 
-    def _identify(self, start: int, stop: int) -> tuple[Stack, np.ndarray]:
-        """Identify frames [start, stop) on a short motion of them plus a filter window."""
-        first = max(start - self.window, self.offset)
-        last = min(stop + self.half, self.n)  # what the causal filter has seen
-        motion = make_motion(
-            self.robot, np.array(self.rows[first - self.offset : last - self.offset]), self.dt
-        )
-        settings = replace(self.settings.identification, noise_std=self.noise_std)
-        context = prepare_identification(motion, self.library, settings)
-        local_start = max(start, first) - first
-        stack = identify_window(context, local_start, stop - first, contacts=self.contacts)
-        features = segment_features(context, stack, local_start, stop - first, self.model.effectors)
-        return stack, features
-
     def _time_of(self, frame: int) -> float:
         return self.t0 + frame * self.dt
 
-    def _label(self) -> list[StreamEvent]:
+    def _pending(self, kind: str, start: int, stop: int, **fields: Any) -> PendingEvent:
+        """A pending event of the segment [start, stop), with the frames to identify it on: the
+        segment plus a filter window before it and what the causal filter has seen after it."""
+        first = max(start - self.window, self.offset)
+        last = min(stop + self.half, self.n)
+        pending = PendingEvent(
+            index=self.decided_events,
+            type=kind,
+            t=self.last_t,
+            t_start=self._time_of(start),
+            frames=tuple(self.rows[first - self.offset : last - self.offset]),
+            start=max(start, first) - first,
+            stop=stop - first,
+            noise_std=float(self.noise_std or 0.0),
+            **fields,
+        )
+        self.decided_events += 1
+        return pending
+
+    def identify(self, pending: PendingEvent) -> IdentifiedSegment:
+        """Identify a pending event's segment on its own frames (:attr:`identifier`).
+
+        Reads only the segmenter's fixed configuration, never its frame or completion state:
+        safe to call on a worker thread while frames are pushed, for several pending events
+        at once.
+
+        Raises:
+            ValueError: the event has nothing to identify.
+        """
+        return self.identifier.identify(pending)
+
+    def complete(
+        self, pending: PendingEvent, identified: IdentifiedSegment | None = None
+    ) -> StreamEvent:
+        """The event of ``pending``, given its identification (run here if not given).
+
+        Events must be completed in the order they were decided (a label's forward filter
+        runs over the segments labelled before it; a segment's end carries its label).
+
+        Raises:
+            ValueError: ``pending`` is not the next event to complete.
+        """
+        if pending.index != self.completed:
+            raise ValueError(
+                f"pending event {pending.index} completed out of order: event "
+                f"{self.completed} is next"
+            )
+        if pending.needs_identification and identified is None:
+            identified = self.identify(pending)
+        self.completed += 1
+        if identified is None:
+            return StreamEvent(pending.type, t=pending.t, t_start=pending.t_start)
+        if pending.type == "label":
+            self.features.append(identified.features)
+            posterior = self.model.filter(np.array(self.features))[-1]
+            k = int(np.argmax(posterior))
+            self.current = (self.model.labels[k], float(posterior[k]))
+        label: str | None = None
+        probability: float | None = None
+        if self.current is not None and (pending.type == "label" or pending.labelled):
+            label, probability = self.current
+        return StreamEvent(
+            pending.type,
+            t=pending.t,
+            t_start=pending.t_start,
+            t_end=pending.t_end,
+            label=label,
+            probability=probability,
+            stack=identified.stack,
+        )
+
+    def skip(self, pending: PendingEvent) -> None:
+        """Give up ``pending`` (its identification failed): the next event can complete.
+
+        Raises:
+            ValueError: ``pending`` is not the next event to complete.
+        """
+        if pending.index != self.completed:
+            raise ValueError(
+                f"pending event {pending.index} skipped out of order: event "
+                f"{self.completed} is next"
+            )
+        self.completed += 1
+
+    def _label(self) -> list[PendingEvent]:
         self.labelled = True
         stop = min(self.start + self.span, self.n)
-        stack, features = self._identify(self.start, stop)
-        self.features.append(features)
-        posterior = self.model.filter(np.array(self.features))[-1]
-        k = int(np.argmax(posterior))
-        self.current = (self.model.labels[k], float(posterior[k]))
-        return [
-            StreamEvent(
-                "label",
-                t=self.last_t,
-                t_start=self._time_of(self.start),
-                label=self.current[0],
-                probability=self.current[1],
-                stack=stack,
-            )
-        ]
+        return [self._pending("label", self.start, stop)]
 
-    def _ended(self, stop: int) -> list[StreamEvent]:
+    def _ended(self, stop: int) -> list[PendingEvent]:
         if stop - max(self.start, self.offset) < 2 * self.window:
             return []
-        stack, _ = self._identify(self.start, stop)
-        label, probability = self.current if self.current else (None, None)
-        return [
-            StreamEvent(
-                "segment_ended",
-                t=self.last_t,
-                t_start=self._time_of(self.start),
-                t_end=self._time_of(stop - 1),
-                label=label,
-                probability=probability,
-                stack=stack,
-            )
-        ]
+        pending = self._pending(
+            "segment_ended",
+            self.start,
+            stop,
+            t_end=self._time_of(stop - 1),
+            labelled=self.labelled,
+        )
+        return [pending]
 
-    def _boundary(self, frame: int) -> list[StreamEvent]:
+    def _boundary(self, frame: int) -> list[PendingEvent]:
         events = self._ended(frame)
-        self.start, self.labelled, self.current = frame, False, None
-        events.append(StreamEvent("segment_started", t=self.last_t, t_start=self._time_of(frame)))
+        self.start, self.labelled = frame, False
+        started = PendingEvent(
+            self.decided_events, "segment_started", t=self.last_t, t_start=self._time_of(frame)
+        )
+        self.decided_events += 1
+        events.append(started)
         return events
 
-    def close(self) -> list[StreamEvent]:
-        """End of stream: label the last segment if still pending and end it."""
+    def close_pending(self) -> list[PendingEvent]:
+        """End of stream: the last segment's label if still pending and its end, not yet
+        identified (see :meth:`push_pending`)."""
         if self.closed:
             return []
         self.closed = True
-        events: list[StreamEvent] = []
+        events: list[PendingEvent] = []
         if self.n and self.noise_std is None:
             if self.n < 4 * self.window + 1:
                 return []

@@ -4,12 +4,18 @@ from __future__ import annotations
 
 import asyncio
 import json
+import os
+import signal
+import threading
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import pytest
 import websockets
+from conftest import serving
 
 from service.client import percentile_ms, stream_motion
+from service.responses import render_json
 from sotseq.robots.model import load_robot
 from sotseq.sequences.sequence_model import load_model, resolve_model
 from sotseq.sequences.streaming import StreamSegmenter
@@ -129,3 +135,87 @@ async def _refused(url: str, query: str) -> list[dict]:
         except websockets.ConnectionClosedError as closed:
             assert closed.rcvd is not None and closed.rcvd.code == 1008  # policy violation
     return answers
+
+
+def test_streamed_events_are_the_synchronous_segmenters_in_order(service):
+    """Identified off the frame path, the events are still those the segmenter decides when
+    it identifies in line, in the same order, with the same labels and stacks."""
+    motion = generate("boxing", seed=4, noise=1e-3, duration=6.0).motion
+    report = stream_motion(_ws(service), motion, realtime=False)
+    assert not report.errors
+    model = load_model(resolve_model("boxing-talos"))
+    segmenter = StreamSegmenter(load_robot("talos"), model, motion.dt, contacts=motion.contacts)
+    expected = []
+    for k, q in enumerate(motion.q):
+        expected += segmenter.push(k * motion.dt, q)
+    expected += segmenter.close()
+    streamed = [{k: v for k, v in e.items() if k != "received"} for e in report.events]
+    assert [e["type"] for e in streamed].count("label") >= 4
+    assert streamed == [json.loads(render_json(e.to_json())) for e in expected]
+    closed = report.closed
+    assert closed["frames"] == motion.n_frames
+    assert closed["frame_ms"]["count"] == closed["processing_ms"]["count"] == motion.n_frames
+    assert closed["event_latency_ms"]["count"] == len(expected)
+    assert closed["identification_ms"]["count"] == sum(e.stack is not None for e in expected)
+    assert closed["identifications_waiting_max"] >= 1
+
+
+async def _until_closed(url: str, motion) -> tuple[list[dict], int | None]:
+    """Send ``motion``'s frames at once; the answers until the server closes, and its code."""
+    answers: list[dict] = []
+    async with websockets.connect(f"{url}/v1/stream?contacts=left_foot,right_foot") as ws:
+        assert json.loads(await ws.recv())["type"] == "ready"
+        try:
+            for k, q in enumerate(motion.q):
+                await ws.send(json.dumps({"t": k * motion.dt, "q": q.tolist()}))
+            await ws.send(json.dumps({"type": "end"}))
+            async for text in ws:
+                answers.append(json.loads(text))
+        except websockets.ConnectionClosed:
+            pass
+        return answers, ws.close_code
+
+
+def test_a_stream_whose_identifications_cannot_keep_up_is_closed_with_a_reason():
+    """The stream pool busy (a job holds its one thread): the stream's identifications wait,
+    and the one beyond ``stream_max_identifications`` closes the stream, 1013."""
+    gate = threading.Event()
+
+    def stalled_pool(app):
+        app.state.stream_pool.shutdown()
+        app.state.stream_pool = ThreadPoolExecutor(1)
+        app.state.stream_pool.submit(gate.wait)
+
+    motion = generate("boxing", seed=4, noise=1e-3, duration=6.0).motion
+    try:
+        with serving(extra_routes=stalled_pool, stream_max_identifications=2) as url:
+            ws_url = url.replace("http://", "ws://")
+            answers, code = asyncio.run(asyncio.wait_for(_until_closed(ws_url, motion), 60))
+    finally:
+        gate.set()
+    assert code == 1013
+    assert answers[-1]["type"] == "error"
+    assert (
+        "falls behind" in answers[-1]["detail"]
+        and "stream_max_identifications" in (answers[-1]["detail"])
+    )
+    assert not any(a["type"] in ("label", "segment_ended") for a in answers)  # none identified
+
+
+def test_a_killed_pool_process_is_replaced_for_the_next_streams():
+    """kill -9 of the stream pool's process: the stream that met it ends (1011, with a stream
+    id), and the worker's next stream is identified on a new pool."""
+    apps = []
+    motion = generate("boxing", seed=4, noise=1e-3, duration=3.0).motion
+    with serving(extra_routes=apps.append) as url:
+        pool = apps[0].state.stream_pool
+        pool.submit(int).result(timeout=60)  # started
+        for pid in list(pool._processes):
+            os.kill(pid, signal.SIGKILL)
+        ws_url = url.replace("http://", "ws://")
+        answers, code = asyncio.run(asyncio.wait_for(_until_closed(ws_url, motion), 60))
+        assert code == 1011 and "internal error" in answers[-1]["detail"], answers[-1:]
+        assert apps[0].state.stream_pool is not pool
+        report = stream_motion(ws_url, motion, realtime=False)
+        assert not report.errors
+        assert any(e["type"] == "segment_ended" for e in report.events)
