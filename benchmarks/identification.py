@@ -34,7 +34,7 @@ from timing import median_seconds
 import sotseq
 from sotseq.identification import IdentificationSettings, identify_weighted
 from sotseq.identification.context import prepare_identification
-from sotseq.identification.identify import active_span, identify_window
+from sotseq.identification.identify import identify_window
 from sotseq.identification.velocity import estimate_velocity
 from sotseq.robots.candidates import load_candidates
 from sotseq.robots.kinematics import sweep_kinematics
@@ -96,12 +96,12 @@ def measure(n_frames: int, repeat: int, families: list[str]) -> dict[str, Any]:
             "real_time_factor": motion.duration / seconds,
             "ms_per_frame": 1e3 * seconds / motion.n_frames,
         }
-    context = prepare_identification(motion)
-    span = active_span(context)
+    context = prepare_identification(motion, moving_only=True)
+    span = context.span
     row["stages_s"] = {
         "velocity": median_seconds(lambda: estimate_velocity(robot, motion), repeat),
-        "prepare (velocity, sweep, noise draws)": median_seconds(
-            lambda: prepare_identification(motion), repeat
+        "prepare (velocity, noise draws, sweep of the moving span)": median_seconds(
+            lambda: prepare_identification(motion, moving_only=True), repeat
         ),
         "selection and fits (strict)": median_seconds(
             lambda: identify_window(context, *span, contacts=motion.contacts), repeat

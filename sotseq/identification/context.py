@@ -136,13 +136,18 @@ MOTION_CAPTURE_BALANCE = 0.05  # [m]
 MOTION_CAPTURE_TOLERANCE = 0.05
 
 
+STILL_MARGIN = 4  # stillness kept on either side of a movement, in movement lengths
+
+
 @dataclass
 class IdentificationContext:
     """The per-motion arrays identification works on (one sweep, reused by every window).
 
-    ``sweep.features[name]`` ``(T, f)``, ``sweep.jacobians[name]`` ``(T, f, nv)`` of the
-    smoothed motion;
-    ``velocity`` the estimate; ``noise`` ``(draws, T, nv)`` filtered synthetic velocity noise.
+    ``sweep.features[name]`` ``(T', f)``, ``sweep.jacobians[name]`` ``(T', f, nv)`` of the
+    smoothed motion on the frames ``span`` (all of them, or the moving span), row 0 being
+    frame ``sweep.first``;
+    ``velocity`` the estimate; ``noise`` ``(draws, T, nv)`` filtered synthetic velocity noise,
+    both over the whole motion.
     """
 
     robot: RobotModel
@@ -156,6 +161,11 @@ class IdentificationContext:
     @property
     def dt(self) -> float:
         return self.motion.dt
+
+    @property
+    def span(self) -> tuple[int, int]:
+        """The frames ``[start, stop)`` the sweep covers (windows must lie within them)."""
+        return self.sweep.first, self.sweep.first + len(self.sweep.times)
 
 
 def _noise_velocities(
@@ -184,12 +194,49 @@ def _noise_velocities(
 
 
 @single_blas_thread
+def moving_span(velocity: VelocityEstimate, settings: IdentificationSettings) -> tuple[int, int]:
+    """The frames ``[start, stop)`` of the motion's movement, with up to :data:`STILL_MARGIN`
+    times its length of stillness on either side: the fits need the settled values around it
+    (with one length, the median target error of ``pd-reach`` grew from 5.5e-5 to 7.4e-5 m),
+    and the statistics stand a few lengths of stillness (``scale``'s stack was the same after
+    15 s of stillness, 7 lengths, not after 75 s).
+
+    The movement runs from the first frame whose smoothed configuration x(t) is away from the
+    initial one to the last frame away from the final one, *away* meaning by more than
+    max(``noise_factor`` · σ_x · √nv, ``relative_threshold`` · the largest such distance),
+    σ_x the smoothed coordinates' noise. The whole motion when nothing moves.
+    """
+    x = velocity.displacement
+    n_frames = len(x)
+    noise = settings.noise_factor * velocity.position_noise_std * np.sqrt(x.shape[1])
+    from_start = np.linalg.norm(x - x[0], axis=1)
+    from_end = np.linalg.norm(x - x[-1], axis=1)
+    largest = max(float(from_start.max()), float(from_end.max()))
+    threshold = max(noise, settings.relative_threshold * largest)
+    away_start = np.flatnonzero(from_start > threshold)
+    away_end = np.flatnonzero(from_end > threshold)
+    if largest <= 0 or away_start.size == 0 or away_end.size == 0:
+        return 0, n_frames
+    first, last = int(away_start[0]), int(away_end[-1])
+    if last < first:
+        return 0, n_frames
+    length = last - first + 1
+    margin = STILL_MARGIN * length
+    return max(0, first - margin), min(n_frames, last + 1 + margin)
+
+
 def prepare_identification(
     motion: Motion,
     candidates: CandidateLibrary | None = None,
     settings: IdentificationSettings | None = None,
+    moving_only: bool = False,
 ) -> IdentificationContext:
-    """Velocity estimate and kinematics sweep of a motion, done once for any number of windows."""
+    """Velocity estimate and kinematics sweep of a motion, done once for any number of windows.
+
+    ``moving_only``: sweep only the span where the robot moves (:func:`moving_span`), the
+    frames :func:`~sotseq.identification.identify.identify_stack` identifies (100 k frames of
+    a converged motion then cost their velocity estimate, not a sweep of them all).
+    """
     settings = settings or IdentificationSettings()
     if settings.model not in TASK_MODELS and settings.model != AUTO_MODEL:
         known = sorted([*TASK_MODELS, AUTO_MODEL])
@@ -198,6 +245,9 @@ def prepare_identification(
     library = candidates if candidates is not None else load_candidates(robot)
     velocity = estimate_velocity(robot, motion, settings.window, settings.noise_std)
     shoulders = [pair[0] for hand in library.arms if (pair := library.arm_joints(hand))]
-    sweep = sweep_kinematics(robot, motion, library, q=velocity.q, joints=shoulders)
+    start, stop = moving_span(velocity, settings) if moving_only else (0, motion.n_frames)
+    sweep = sweep_kinematics(
+        robot, motion, library, q=velocity.q[start:stop], joints=shoulders, first=start
+    )
     noise = _noise_velocities(robot, velocity, motion.n_frames, settings) / motion.dt
     return IdentificationContext(robot, library, motion, velocity, sweep, noise, settings)

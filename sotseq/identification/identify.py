@@ -49,7 +49,6 @@ from sotseq.threads import single_blas_thread
 
 MIN_FRAMES = 10  # fewer frames cannot show a decay, whatever the filter
 EXPLAINED_ENOUGH = 0.05  # an exponential stack leaving less of the motion than this is kept
-STILL_MARGIN = 4  # stillness kept on either side of a movement, in movement lengths
 FIT_SHARE_FLOOR = 0.5  # a stack whose tasks fit worse than this explains nothing
 
 
@@ -76,7 +75,8 @@ def identify_window(
 
     Args:
         context: from :func:`prepare_identification`.
-        start, stop: the frame window.
+        start, stop: the frame window, inside ``context.span`` (the whole motion unless the
+            context swept only its moving span).
         contacts: candidate names known to be held contacts (put in the projector first).
         constraints: other candidate names to hold; held features are detected as well.
     """
@@ -138,9 +138,13 @@ def _checked_window(
     """The window's end frame (the motion's end for None), once the window is inside the
     motion, long enough to show a decay (two velocity-filter windows, at least
     :data:`MIN_FRAMES`) and its contacts and constraints are candidates."""
-    stop = context.motion.n_frames if stop is None else stop
-    if not 0 <= start < stop <= context.motion.n_frames:
-        raise SotseqError(f"window [{start}, {stop}) is not inside the motion's frames")
+    stop = context.span[1] if stop is None else stop
+    first, last = context.span
+    if not first <= start < stop <= last:
+        raise SotseqError(
+            f"window [{start}, {stop}) is not inside the frames the context swept, "
+            f"[{first}, {last})"
+        )
     shortest = max(2 * context.velocity.window, MIN_FRAMES)
     if stop - start < shortest:
         raise MotionError(
@@ -207,7 +211,8 @@ def identify_stack(
 ) -> Stack:
     """Recognise the stack of tasks that produced ``motion`` (see the module doc).
 
-    The stack is identified on the span where the robot moves (:func:`active_span`): the
+    The stack is identified on the span where the robot moves (:func:`moving_span`; only its
+    frames are swept): the
     stillness before and after it says nothing of which tasks moved the robot, and would
     dilute every statistic measured over the window (a converged reach followed by 75 s of
     stillness gave another stack). ``t_start`` and ``t_end`` say which span it was.
@@ -219,42 +224,10 @@ def identify_stack(
         constraints: further candidate names to hold from the start.
         settings: thresholds and filter settings.
     """
-    context = prepare_identification(motion, candidates, settings)
+    context = prepare_identification(motion, candidates, settings, moving_only=True)
     chosen = motion.contacts if contacts is None else tuple(contacts)
-    start, stop = active_span(context)
+    start, stop = context.span
     return identify_window(context, start, stop, contacts=chosen, constraints=constraints)
-
-
-def active_span(context: IdentificationContext) -> tuple[int, int]:
-    """The frames ``[start, stop)`` of the motion's movement, with up to :data:`STILL_MARGIN`
-    times its length of stillness on either side: the fits need the settled values around it
-    (with one length, the median target error of ``pd-reach`` grew from 5.5e-5 to 7.4e-5 m),
-    and the statistics stand a few lengths of stillness (``scale``'s stack was the same after
-    15 s of stillness, 7 lengths, not after 75 s).
-
-    The movement runs from the first frame whose smoothed configuration x(t) is away from the
-    initial one to the last frame away from the final one, *away* meaning by more than
-    max(``noise_factor`` · σ_x · √nv, ``relative_threshold`` · the largest such distance),
-    σ_x the smoothed coordinates' noise. The whole motion when nothing moves.
-    """
-    x = context.velocity.displacement
-    n_frames = len(x)
-    settings = context.settings
-    noise = settings.noise_factor * context.velocity.position_noise_std * np.sqrt(x.shape[1])
-    from_start = np.linalg.norm(x - x[0], axis=1)
-    from_end = np.linalg.norm(x - x[-1], axis=1)
-    largest = max(float(from_start.max()), float(from_end.max()))
-    threshold = max(noise, settings.relative_threshold * largest)
-    away_start = np.flatnonzero(from_start > threshold)
-    away_end = np.flatnonzero(from_end > threshold)
-    if largest <= 0 or away_start.size == 0 or away_end.size == 0:
-        return 0, n_frames
-    first, last = int(away_start[0]), int(away_end[-1])
-    if last < first:
-        return 0, n_frames
-    length = last - first + 1
-    margin = STILL_MARGIN * length
-    return max(0, first - margin), min(n_frames, last + 1 + margin)
 
 
 def projected_motion_norms(

@@ -59,7 +59,7 @@ def _posture_regulariser(
     task = window.context.library[name]
     assert isinstance(task, PostureTask)
     joints = task.idx_v  # S selects these velocity coordinates: products with S are indexing
-    values = window.context.sweep.features[name][window.coarse]  # (T, m)
+    values = window.context.sweep.features[name][window.coarse_rows]  # (T, m)
     range_ = _free_joint_projector(projector, joints, settings.rcond)  # Q (T, m, m)
     if window.model.name == "second-order":
         return _second_order_regulariser(window, range_, joints, values, noise)

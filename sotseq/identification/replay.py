@@ -83,7 +83,8 @@ def replay_stack(
     tasks = [library[t.name] for t in stack.tasks]
     ours = sweep_kinematics(robot, replayed, tasks, jacobians=False).features
     if stack.sweep is not None:  # the identification's sweep already holds the observed side
-        theirs = {t.name: stack.sweep.features[t.name][start:stop] for t in tasks}
+        rows = stack.sweep.rows(slice(start, stop))
+        theirs = {t.name: stack.sweep.features[t.name][rows] for t in tasks}
     else:
         theirs = sweep_kinematics(robot, replayed, tasks, jacobians=False, q=reference).features
     feature_rms = {

@@ -151,6 +151,11 @@ def identify_weighted(
             f"weighted identification needs a {reference!r} candidate (posture) as the weight "
             "reference"
         )
+    if context.span != (0, context.motion.n_frames):
+        raise IdentificationError(
+            "weighted identification needs a context swept over the whole motion "
+            "(prepare_identification without moving_only)"
+        )
     stop = context.motion.n_frames if stop is None else stop
     stride = max(1, round(STRIDE_SECONDS / context.dt))
     frames = np.arange(start, stop - 1, stride)

@@ -66,11 +66,13 @@ class _Window:
         self.frames = slice(start, stop)
         stride = max(1, context.velocity.window // 5) if context.settings.decimate else 1
         self.coarse = slice(start, stop, stride)
+        self.rows = context.sweep.rows(self.frames)  # the same frames in the sweep's arrays
+        self.coarse_rows = context.sweep.rows(self.coarse)
         self.dt = context.dt * stride
         self.qdot = context.velocity.qdot[self.coarse]
         self.noise = context.noise[:, self.coarse]
-        self.times = context.sweep.times[self.frames]
-        self.coarse_times = context.sweep.times[self.coarse]
+        self.times = context.sweep.times[self.rows]
+        self.coarse_times = context.sweep.times[self.coarse_rows]
         self.settings = context.settings
         self.model: TaskModel = TASK_MODELS[model]
         self._fits: dict[tuple[str, int], TaskFit] = {}
@@ -78,11 +80,11 @@ class _Window:
 
     def jacobian(self, name: str) -> np.ndarray:
         """The feature Jacobian on the (decimated) frames the projections run on."""
-        return self.context.sweep.jacobians[name][self.coarse]
+        return self.context.sweep.jacobians[name][self.coarse_rows]
 
     def feature(self, name: str) -> np.ndarray:
         """The feature trajectory ``(T, f)`` on every frame of the window."""
-        return self.context.sweep.features[name][self.frames]
+        return self.context.sweep.features[name][self.rows]
 
     def fit(self, name: str, directions: np.ndarray | None = None) -> TaskFit:
         """The task model fitted to the candidate's observed trajectory.
@@ -109,8 +111,8 @@ class _Window:
                 extras = self.context.sweep.extras[name]
                 fit = GazeExponentialModel().fit(
                     self.times,
-                    extras["origin"][self.frames],
-                    extras["rotation"][self.frames],
+                    extras["origin"][self.rows],
+                    extras["rotation"][self.rows],
                     first.gain,
                 )
             else:
@@ -134,7 +136,7 @@ class _Window:
             return world
         extras = self.context.sweep.extras[name]
         model = FrameLogExponentialModel()
-        body = model.fit(self.times, self.feature(name), extras["rotation"][self.frames], world)
+        body = model.fit(self.times, self.feature(name), extras["rotation"][self.rows], world)
         samples = round(3 * len(self.times) / max(self.context.velocity.window, 1))
         world_score = information_criterion(world, self.model.parameter_count(3), samples)
         body_score = information_criterion(body, model.parameter_count(3), samples)
@@ -158,15 +160,15 @@ class _Window:
             return body_log_jacobian(
                 fit.target,
                 target_rotation(fit),
-                self.context.sweep.features[name][self.coarse],
-                extras["rotation"][self.coarse],
-                extras["local_jacobian"][self.coarse],
+                self.context.sweep.features[name][self.coarse_rows],
+                extras["rotation"][self.coarse_rows],
+                extras["local_jacobian"][self.coarse_rows],
             )
         return batched_gaze_jacobian(
             fit.target,
-            extras["origin"][self.coarse],
-            extras["rotation"][self.coarse],
-            extras["local_jacobian"][self.coarse],
+            extras["origin"][self.coarse_rows],
+            extras["rotation"][self.coarse_rows],
+            extras["local_jacobian"][self.coarse_rows],
         )
 
     def feature_noise(self, name: str, directions: np.ndarray | None = None) -> float:
@@ -211,7 +213,7 @@ class _Window:
         ``held_ratio``). Returns (held, shown / reach), the ratio nan when reach ≤ 3 floor.
         """
         jacobian = self.jacobian(name)
-        feature = self.context.sweep.features[name][self.coarse]
+        feature = self.context.sweep.features[name][self.coarse_rows]
         displacement = self.context.velocity.displacement[self.coarse]
         attainable = np.einsum(
             "tfv,tv->tf", np.abs(jacobian), np.abs(displacement - displacement[0])
@@ -312,7 +314,7 @@ def _recognised(
         chi = window.chi(fit, window.feature_noise(name))
     direction = origin = None
     if isinstance(task, GazeTask):
-        origin = window.context.sweep.extras[name]["origin"][window.frames.stop - 1]
+        origin = window.context.sweep.extras[name]["origin"][window.rows.stop - 1]
         direction = (fit.target - origin) / np.linalg.norm(fit.target - origin)
     robot = window.context.robot
     positions = window.context.velocity.q[window.frames, :3]

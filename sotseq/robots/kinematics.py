@@ -35,6 +35,8 @@ class KinematicsSweep:
         extras: name → {key → ``(T, ...)``}, what :meth:`Task.extras` adds (gaze: the frame).
         joint_positions: joint index → ``(T, 3)`` world position of the joints asked for
             (``joints``: the shoulders :mod:`sotseq.human.actions` measures arms from).
+        first: the motion frame of row 0 (a sweep of part of a motion keeps its clock:
+            ``times[k] = (first + k) dt``).
     """
 
     names: tuple[str, ...]
@@ -43,6 +45,13 @@ class KinematicsSweep:
     times: np.ndarray
     extras: dict[str, dict[str, np.ndarray]]
     joint_positions: dict[int, np.ndarray] = field(default_factory=dict)
+    first: int = 0
+
+    def rows(self, frames: slice) -> slice:
+        """The rows of the motion frames ``frames`` (a slice with a start)."""
+        start = (frames.start or 0) - self.first
+        stop = None if frames.stop is None else frames.stop - self.first
+        return slice(start, stop, frames.step)
 
 
 def sweep_kinematics(
@@ -52,6 +61,7 @@ def sweep_kinematics(
     jacobians: bool = True,
     q: np.ndarray | None = None,
     joints: Sequence[int] = (),
+    first: int = 0,
 ) -> KinematicsSweep:
     """Evaluate ``tasks`` at every frame of ``motion``: one kinematics pass per frame
     (:class:`~sotseq.tasks.KinematicArrays`: the frames every task names, the CoM if one reads
@@ -61,8 +71,9 @@ def sweep_kinematics(
     motion's arrays, so the derived arrays stay in cache whatever its length (in one piece,
     deriving the frame Jacobians of 16 k frames took 10× longer per frame than of 1 k).
 
-    ``q`` ``(T, nq)`` replaces the motion's configurations (e.g. the smoothed ones);
-    ``joints``: joint indices whose world positions the same pass records. Without
+    ``q`` ``(T, nq)`` replaces the motion's configurations (e.g. the smoothed ones, or those
+    of frames ``first``… of the motion); ``joints``: joint indices whose world positions the
+    same pass records. Without
     ``jacobians`` the sweep holds features only (no Jacobians, no extras).
     """
     tasks = list(tasks)
@@ -70,7 +81,7 @@ def sweep_kinematics(
     n_frames = len(configurations)
     frames = [f for t in tasks for f in t.frames]
     com = any(t.reads_com for t in tasks)
-    out = _SweepArrays(n_frames)
+    out = _SweepArrays(n_frames, whole=n_frames <= CHUNK_FRAMES)
     for start in range(0, max(n_frames, 1), CHUNK_FRAMES):
         chunk = slice(start, min(start + CHUNK_FRAMES, n_frames))
         arrays = KinematicArrays(robot, configurations[chunk], frames, com, jacobians, joints)
@@ -90,21 +101,27 @@ def sweep_kinematics(
         names=tuple(t.name for t in tasks),
         features={t.name: out.arrays[("feature", t.name)] for t in tasks},
         jacobians={t.name: out.arrays[("jacobian", t.name)] for t in tasks} if jacobians else {},
-        times=np.arange(n_frames) * motion.dt,
+        times=(first + np.arange(n_frames)) * motion.dt,
         extras=extras,
         joint_positions={j: out.arrays[("joint", j)] for j in dict.fromkeys(joints)},
+        first=first,
     )
 
 
 class _SweepArrays:
-    """The whole motion's arrays, filled chunk by chunk. A chunk result that is a broadcast
-    view (a constant Jacobian) stays one, over the whole motion."""
+    """The whole motion's arrays, filled chunk by chunk (``whole``: the motion is one chunk,
+    whose arrays are kept as they are, not copied). A chunk result that is a broadcast view
+    (a constant Jacobian) stays one, over the whole motion."""
 
-    def __init__(self, n_frames: int) -> None:
+    def __init__(self, n_frames: int, whole: bool) -> None:
         self.n_frames = n_frames
+        self.whole = whole
         self.arrays: dict[tuple[Any, ...], np.ndarray] = {}
 
     def write(self, key: tuple[Any, ...], chunk: slice, value: np.ndarray) -> None:
+        if self.whole:
+            self.arrays[key] = value
+            return
         if key not in self.arrays:
             if value.ndim and value.strides[0] == 0 and len(value):  # constant over time
                 self.arrays[key] = np.broadcast_to(value[0], (self.n_frames, *value.shape[1:]))

@@ -36,11 +36,11 @@ class ComTask(Task):
 
     def features_over(self, arrays: KinematicArrays) -> np.ndarray:
         assert arrays.com is not None
-        return arrays.com[:, self._rows].copy()
+        return np.ascontiguousarray(arrays.com[:, self._rows])
 
     def feature_jacobians_over(self, arrays: KinematicArrays) -> np.ndarray:
         assert arrays.com_jacobian is not None
-        return arrays.com_jacobian[:, self._rows].copy()
+        return np.ascontiguousarray(arrays.com_jacobian[:, self._rows])
 
     def spec(self) -> dict[str, Any]:
         return {**super().spec(), "horizontal": self.horizontal}

@@ -71,16 +71,16 @@ class FramePositionTask(FrameTask):
         }
 
     def features_over(self, arrays: KinematicArrays) -> np.ndarray:
-        return arrays.positions[self.frame_index].copy()
+        return arrays.positions[self.frame_index]
 
     def feature_jacobians_over(self, arrays: KinematicArrays) -> np.ndarray:
-        return arrays.world_jacobian(self.frame_index)[:, :3].copy()
+        return np.ascontiguousarray(arrays.world_jacobian(self.frame_index)[:, :3])
 
     def extras_over(self, arrays: KinematicArrays) -> dict[str, np.ndarray]:
         if "body-log" not in self.conventions:
             return {}
         f = self.frame_index
-        return {"rotation": arrays.rotations[f].copy(), "local_jacobian": arrays.local_jacobian(f)}
+        return {"rotation": arrays.rotations[f], "local_jacobian": arrays.local_jacobian(f)}
 
     def spec(self) -> dict[str, Any]:
         spec = super().spec()

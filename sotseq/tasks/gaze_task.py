@@ -70,8 +70,8 @@ class GazeTask(FrameTask):
     def extras_over(self, arrays: KinematicArrays) -> dict[str, np.ndarray]:
         f = self.frame_index
         return {
-            "origin": arrays.positions[f].copy(),
-            "rotation": arrays.rotations[f].copy(),
+            "origin": arrays.positions[f],
+            "rotation": arrays.rotations[f],
             "local_jacobian": arrays.local_jacobian(f),
         }
 

@@ -29,6 +29,7 @@ import numpy as np
 import pinocchio as pin
 
 from sotseq.robots.model import RobotModel
+from sotseq.tasks.rotations import skew
 
 
 class KinematicState:
@@ -133,11 +134,7 @@ class KinematicArrays:
             if self._joint_jacobians is None:
                 raise ValueError("this pass was run without Jacobians")
             jacobian = self._joint_jacobians * self._supporting_mask(frame)
-            p = self.positions[frame][:, :, None]
-            w = jacobian[:, 3:]
-            jacobian[:, 0] -= p[:, 1] * w[:, 2] - p[:, 2] * w[:, 1]  # J_lin − p × J_ang
-            jacobian[:, 1] -= p[:, 2] * w[:, 0] - p[:, 0] * w[:, 2]
-            jacobian[:, 2] -= p[:, 0] * w[:, 1] - p[:, 1] * w[:, 0]
+            jacobian[:, :3] -= skew(self.positions[frame]) @ jacobian[:, 3:]  # J_lin − [p]× J_ang
             self._world[frame] = jacobian
         return self._world[frame]
 

@@ -16,7 +16,7 @@ from sotseq.identification import (
     projected_motion_norms,
     stack_to_json,
 )
-from sotseq.identification.identify import active_span
+from sotseq.identification.context import moving_span
 from sotseq.identification.replay import replay_stack
 from sotseq.motion import make_motion
 from sotseq.reports.evaluation import EvaluationReport, evaluate_identification
@@ -274,8 +274,8 @@ def test_stillness_after_the_motion_changes_nothing() -> None:
         assert y.gain == pytest.approx(x.gain, rel=0.02), x.name
 
 
-def test_the_active_span_of_a_still_motion_is_all_of_it(talos) -> None:
+def test_the_moving_span_of_a_still_motion_is_all_of_it(talos) -> None:
     q = np.tile(talos.reference_posture, (300, 1))
     motion = make_motion(talos, q, dt=0.005)
     context = prepare_identification(motion)
-    assert active_span(context) == (0, 300)
+    assert moving_span(context.velocity, context.settings) == (0, 300)
