@@ -467,11 +467,7 @@ class StreamSegmenter:
         Raises:
             ValueError: ``pending`` is not the next event to complete.
         """
-        if pending.index != self.completed:
-            raise ValueError(
-                f"pending event {pending.index} completed out of order: event "
-                f"{self.completed} is next"
-            )
+        self._check_next(pending, "completed")
         if pending.needs_identification and identified is None:
             identified = self.identify(pending)
         self.completed += 1
@@ -502,12 +498,14 @@ class StreamSegmenter:
         Raises:
             ValueError: ``pending`` is not the next event to complete.
         """
+        self._check_next(pending, "skipped")
+        self.completed += 1
+
+    def _check_next(self, pending: PendingEvent, what: str) -> None:
         if pending.index != self.completed:
             raise ValueError(
-                f"pending event {pending.index} skipped out of order: event "
-                f"{self.completed} is next"
+                f"pending event {pending.index} {what} out of order: event {self.completed} is next"
             )
-        self.completed += 1
 
     def _label(self) -> list[PendingEvent]:
         self.labelled = True
