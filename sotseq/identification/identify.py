@@ -240,7 +240,7 @@ def projected_motion_norms(
     motion) for any choice of tasks, with no selection involved.
     """
     context.library.check([*contacts, *tasks])
-    window = _Window(context, 0, context.motion.n_frames, "exponential")
+    window = _Window(context, *context.span, "exponential")
     _, projector = _constraints(window, contacts, ())
     norms = [np.linalg.norm((projector @ window.qdot[..., None])[..., 0], axis=1)]
     for name in tasks:

@@ -32,8 +32,9 @@ hypotheses (:data:`HYPOTHESES`), the one leaving the smaller residual kept:
   with the forward step (q_{k+1} ⊖ q_k)/dt at q_k;
 - a frame position's error: ``world``, p − p*; or ``body-log6``, the translation part of the
   body-frame log₆(T*⁻¹T) to the pose (R₀, p*) — pink's ``FrameTask`` with no orientation
-  cost, R₀ the frame's orientation when the window starts. That error is linear in p*, its
-  Jacobian is not: each target is searched for (:func:`_refined_targets`).
+  cost, R₀ the frame's orientation when the window starts, tried for the candidates whose
+  library entry lists the ``body-log`` convention. That error is linear in p*, its Jacobian
+  is not: each target is searched for (:func:`_refined_targets`).
 
 Scope (issue 13 continues): the velocity level only; posture, CoM, relative positions and
 frame positions (orientation, pose and gaze candidates are not tried); one stack per window;
@@ -54,7 +55,6 @@ from scipy.optimize import least_squares, lsq_linear
 from sotseq.errors import IdentificationError
 from sotseq.identification.context import IdentificationContext
 from sotseq.tasks import FramePositionTask, Task
-from sotseq.tasks.task import KinematicState
 from sotseq.threads import single_blas_thread
 
 REFERENCE = "posture"  # the candidate whose weight the others are relative to
@@ -167,7 +167,11 @@ def identify_weighted(
     ]
     # the velocity estimate's errors are correlated over its filter window: one sample each
     samples = max(round((stop - start) / max(context.velocity.window, 1)), 2)
-    body = [name for name in candidates if isinstance(library[name], FramePositionTask)]
+    body = [  # the candidates whose library entry asks for pink's body-frame error
+        name
+        for name in candidates
+        if isinstance(task := library[name], FramePositionTask) and "body-log" in task.conventions
+    ]
     kinematics: dict[str, tuple[list[Any], np.ndarray]] = {}
     stacks: list[WeightedStack] = []
     for velocity, convention in HYPOTHESES:  # the cheap ones first
@@ -315,20 +319,19 @@ def _final_position(context: IdentificationContext, name: str, frames: np.ndarra
 def _frame_kinematics(
     context: IdentificationContext, names: list[str], frames: np.ndarray
 ) -> dict[str, tuple[list[Any], np.ndarray]]:
-    """Each frame position's placements and body (LOCAL) Jacobians ``(T, 6, nv)`` at the
-    sweep's configurations of ``frames``: what its body-frame error needs, whatever its target
-    (the sweep keeps the world-aligned linear rows only; one state update serves them all)."""
-    state = KinematicState(context.robot)
-    tasks = [context.library[name] for name in names]
-    poses: dict[str, list[Any]] = {name: [] for name in names}
-    jacobians = {name: np.zeros((frames.size, 6, context.robot.nv)) for name in names}
-    for i, q in enumerate(context.velocity.q[frames]):
-        state.update(q)
-        for task in tasks:
-            assert isinstance(task, FramePositionTask)
-            poses[task.name].append(task.placement(state).copy())
-            jacobians[task.name][i] = task.frame_jacobian(state, pin.LOCAL)
-    return {name: (poses[name], jacobians[name]) for name in names}
+    """Each frame position's placements and body (LOCAL) Jacobians ``(T, 6, nv)`` at
+    ``frames``: what its body-frame error needs, whatever its target. The sweep records both
+    for a candidate whose conventions include ``body-log`` (its rotation and LOCAL Jacobian
+    extras, beside its position)."""
+    rows = frames - context.sweep.first
+    kinematics = {}
+    for name in names:
+        extras = context.sweep.extras[name]
+        positions = context.sweep.features[name][rows]
+        rotations = extras["rotation"][rows]
+        poses = [pin.SE3(r, p) for r, p in zip(rotations, positions, strict=True)]
+        kinematics[name] = (poses, extras["local_jacobian"][rows])
+    return kinematics
 
 
 def _body_regressors(

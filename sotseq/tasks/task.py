@@ -106,7 +106,7 @@ class KinematicArrays:
                 self.com_jacobian[k] = pin.jacobianCenterOfMass(model, data, False)
                 self.com[k] = data.com[0]  # type: ignore[index]
             elif self.com is not None:
-                self.com[k] = pin.centerOfMass(model, data, q[k], False)
+                self.com[k] = pin.centerOfMass(model, data, pin.POSITION, False)  # (this pass)
             for j, trajectory in self.joint_positions.items():
                 trajectory[k] = data.oMi[j].translation
         self.positions = {f: np.ascontiguousarray(h[:, :3, 3]) for f, h in homogeneous.items()}

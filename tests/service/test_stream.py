@@ -53,17 +53,24 @@ def test_streamed_boxing_matches_offline_segmentation(service, record_property):
     assert len(ended) >= 20
 
 
+def _segmented_in_line(motion):
+    """The events of the shipped boxing model's segmenter fed ``motion`` frame by frame,
+    identifying in line."""
+    model = load_model(resolve_model("boxing-talos"))
+    segmenter = StreamSegmenter(load_robot("talos"), model, motion.dt, contacts=motion.contacts)
+    events = []
+    for k, q in enumerate(motion.q):
+        events += segmenter.push(k * motion.dt, q)
+    return events + segmenter.close()
+
+
 def test_segmenter_equals_the_offline_causal_decisions():
     """Pushing frames one by one decides exactly what online_decisions decides on the file."""
     from sotseq.sequences.segmentation import online_decisions
 
     motion = generate("boxing", seed=4, noise=1e-3, duration=6.0).motion
     model = load_model(resolve_model("boxing-talos"))
-    segmenter = StreamSegmenter(load_robot("talos"), model, motion.dt, contacts=motion.contacts)
-    events = []
-    for k, q in enumerate(motion.q):
-        events += segmenter.push(k * motion.dt, q)
-    events += segmenter.close()
+    events = _segmented_in_line(motion)
     labels = [(e.t_start, e.label) for e in events if e.type == "label"]
     expected = [(d.t_start, d.label) for d in online_decisions(model, motion)]
     assert len(labels) == len(expected) >= 4
@@ -143,12 +150,7 @@ def test_streamed_events_are_the_synchronous_segmenters_in_order(service):
     motion = generate("boxing", seed=4, noise=1e-3, duration=6.0).motion
     report = stream_motion(_ws(service), motion, realtime=False)
     assert not report.errors
-    model = load_model(resolve_model("boxing-talos"))
-    segmenter = StreamSegmenter(load_robot("talos"), model, motion.dt, contacts=motion.contacts)
-    expected = []
-    for k, q in enumerate(motion.q):
-        expected += segmenter.push(k * motion.dt, q)
-    expected += segmenter.close()
+    expected = _segmented_in_line(motion)
     streamed = [{k: v for k, v in e.items() if k != "received"} for e in report.events]
     assert [e["type"] for e in streamed].count("label") >= 4
     assert streamed == [json.loads(render_json(e.to_json())) for e in expected]
