@@ -55,6 +55,8 @@ class RobotSpec:
     locked_joints: tuple[str, ...] = ()
     description: str = ""
     reference_root: tuple[float, ...] | None = None
+    sole: tuple[float, float, float, float] | None = None
+    stance: tuple[tuple[str, float], ...] = ()
 
 
 # The human_description URDF stands Y-up and faces +x (its left is −z). sotseq's world is Z-up,
@@ -74,6 +76,7 @@ ROBOT_SPECS: dict[str, RobotSpec] = {
             default_contacts=("left_foot", "right_foot"),
             locked_joints=("gripper_left_joint", "gripper_right_joint"),
             description="PAL Talos, reduced model (nv = 38)",
+            sole=(-0.11, 0.10, -0.069, 0.069),  # TSID's Talos contact rectangle
         ),
         RobotSpec(
             name="romeo",
@@ -81,7 +84,20 @@ ROBOT_SPECS: dict[str, RobotSpec] = {
             srdf="romeo_description/srdf/romeo.srdf",
             reference="half_sitting",
             default_contacts=("left_foot", "right_foot"),
+            # the fingers are the hands' own: no whole-body controller moves them
+            locked_joints=tuple(
+                f"{side}{joint}"
+                for side in "LR"
+                for joint in (
+                    *(f"Finger{i}{j}" for i in (2, 3) for j in (1, 2, 3)),
+                    "Hand",
+                    "Finger12",
+                    "Finger13",
+                    *(f"Thumb{i}" for i in (1, 2, 3)),
+                )
+            ),
             description="Aldebaran Romeo",
+            sole=(-0.08, 0.12, -0.05, 0.05),  # approximate: the URDF has no contact points
         ),
         RobotSpec(
             name="g1",
@@ -89,6 +105,13 @@ ROBOT_SPECS: dict[str, RobotSpec] = {
             extra_frames=(ExtraFrame("gaze", "head_link", (0.08, 0.0, 0.0)),),
             default_contacts=("left_foot", "right_foot"),
             description="Unitree G1, 29 DoF",
+            sole=(-0.05, 0.12, -0.03, 0.03),  # the URDF's four contact spheres
+            # the neutral posture has straight knees, at their limit: stand with them bent
+            stance=(
+                *((f"{side}_hip_pitch_joint", -0.25) for side in ("left", "right")),
+                *((f"{side}_knee_joint", 0.5) for side in ("left", "right")),
+                *((f"{side}_ankle_pitch_joint", -0.25) for side in ("left", "right")),
+            ),
         ),
         RobotSpec(
             name="human",
@@ -97,6 +120,7 @@ ROBOT_SPECS: dict[str, RobotSpec] = {
             default_contacts=("left_foot", "right_foot"),
             description="human_description model (standing Z-up, arms down)",
             reference_root=_HUMAN_ROOT,
+            sole=(-0.05, 0.20, -0.045, 0.045),  # an adult's foot from the ankle, approximate
         ),
     )
 }
@@ -142,6 +166,11 @@ class RobotModel:
             controller keeps them still.
         source: what :func:`load_robot` takes to load this robot again (the registry name, or
             the URDF path of a user model); motion files store it.
+        sole: the contact rectangle of each sole frame, (back, front, right, left) extents [m]
+            along its x and y axes (None: unknown); the support polygon imitation checks
+            balance against.
+        standing_posture: ``(nq,)`` the posture a controller starts from standing, where it
+            is not the reference posture (:attr:`stance`).
     """
 
     name: str
@@ -154,6 +183,8 @@ class RobotModel:
     locked_joints: tuple[str, ...] = ()
     description: str = ""
     source: str = ""
+    sole: tuple[float, float, float, float] | None = None
+    standing_posture: np.ndarray | None = field(default=None, repr=False)
     _frame_ids: dict[str, int] = field(default_factory=dict, repr=False)
 
     @property
@@ -163,6 +194,12 @@ class RobotModel:
     @property
     def nv(self) -> int:
         return int(self.model.nv)
+
+    @property
+    def stance(self) -> np.ndarray:
+        """``(nq,)`` the posture a controller starts from standing: the reference posture,
+        with the knees bent where the reference has them straight (G1)."""
+        return self.reference_posture if self.standing_posture is None else self.standing_posture
 
     @property
     def root_nq(self) -> int:
@@ -257,7 +294,18 @@ def _load_known(name: str) -> RobotModel:
         locked_joints=spec.locked_joints,
         description=spec.description,
         source=name,
+        sole=spec.sole,
+        standing_posture=_stance(model, posture, spec.stance),
     )
+
+
+def _stance(
+    model: pin.Model, posture: np.ndarray, joints: tuple[tuple[str, float], ...]
+) -> np.ndarray:
+    stance = posture.copy()
+    for name, value in joints:
+        stance[model.joints[model.getJointId(name)].idx_q] = value
+    return stance
 
 
 @functools.lru_cache(maxsize=16)

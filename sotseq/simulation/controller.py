@@ -30,6 +30,7 @@ from typing import Any
 
 import numpy as np
 import pinocchio as pin
+import scipy.linalg
 
 from sotseq.errors import ControllerError
 from sotseq.motion import Motion, make_motion
@@ -88,8 +89,17 @@ class StackPhase:
 
 
 def pseudo_inverse(matrix: np.ndarray, threshold: float = SINGULAR_THRESHOLD) -> np.ndarray:
-    """Moore–Penrose pseudo-inverse truncating singular values below ``threshold``."""
-    u, s, vt = np.linalg.svd(matrix, full_matrices=False)
+    """Moore–Penrose pseudo-inverse truncating singular values below ``threshold``.
+
+    Raises:
+        ControllerError: the matrix is not finite (the simulation diverged).
+    """
+    try:
+        u, s, vt = np.linalg.svd(matrix, full_matrices=False)
+    except np.linalg.LinAlgError:  # LAPACK's divide and conquer failed: the plain QR sweep
+        if not np.all(np.isfinite(matrix)):
+            raise ControllerError("the stack's Jacobians are not finite: it diverged") from None
+        u, s, vt = scipy.linalg.svd(matrix, full_matrices=False, lapack_driver="gesvd")
     keep = s > threshold
     return (vt[keep].T / s[keep]) @ u[:, keep].T
 
@@ -278,7 +288,9 @@ class StackOfTasksController:
             for _ in range(self.substeps):
                 v1, hit1 = self.velocity(state.update(q), tasks, targets, gains, h)
                 q_mid = pin.integrate(model, q, v1 * (h / 2))
-                v2, hit2 = self.velocity(state.update(q_mid), tasks, targets, gains, h / 2)
+                v2, hit2 = self.velocity(
+                    state.update(q_mid), tasks, targets, gains, h
+                )  # v2·h is the step
                 q = pin.integrate(model, q, v2 * h)
                 saturated[k] |= hit1 or hit2
             trajectory[k] = q

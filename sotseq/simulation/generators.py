@@ -173,7 +173,70 @@ class MinimumJerkEntry:
         object.__setattr__(self, "target", _checked_target(self.task, self.target))
 
 
-Entry = SecondOrderEntry | WeightedEntry | StackEntry | MinimumJerkEntry
+@dataclass(frozen=True)
+class StrokesEntry:
+    """A task through a sequence of minimum-jerk strokes, superposed (Flash & Henis 1991):
+    s_ref(t) = s₀ + Σᵢ (xᵢ − xᵢ₋₁) u((t − t0ᵢ)/Dᵢ), with x₋₁ = s₀ the feature when the phase
+    starts, xᵢ = ``targets[i]``, t0ᵢ = ``starts[i]`` [s after the phase start] and
+    Dᵢ = ``durations[i]``. Strokes that do not overlap go from rest to rest, each from where
+    the last one ended; a stroke that starts before the last one ended blends into it, as a
+    punch's return starts before the arm has stopped. Tracked with feed-forward as
+    :class:`MinimumJerkEntry` (which is one stroke).
+
+    Attributes:
+        task: the task function (holdable: its target is a feature value).
+        targets: ``(n, target_dim)`` where each stroke ends.
+        starts, durations: ``(n,)`` [s], the starts in increasing order.
+        gain: λ [1/s] of the feedback around the reference.
+    """
+
+    task: Task
+    targets: np.ndarray
+    starts: np.ndarray
+    durations: np.ndarray
+    gain: float = TRACKING_GAIN
+    held: ClassVar[bool] = False
+
+    def __post_init__(self) -> None:
+        _positive(self.task, "gain", self.gain)
+        if not self.task.holdable:
+            raise ControllerError(
+                f"task {self.task.name!r} ({self.task.kind}): strokes need a target that is a "
+                "feature value"
+            )
+        targets = np.asarray(self.targets, dtype=float)
+        starts = np.asarray(self.starts, dtype=float)
+        durations = np.asarray(self.durations, dtype=float)
+        n = len(starts)
+        if n == 0 or targets.shape != (n, self.task.target_dim) or durations.shape != (n,):
+            raise ControllerError(
+                f"task {self.task.name!r}: strokes need n ≥ 1 targets ({self.task.target_dim} "
+                "values each), starts and durations"
+            )
+        finite = np.all(np.isfinite(targets)) and np.all(np.isfinite(starts))
+        if not finite or np.any(starts < 0) or not np.all(durations > 0):
+            raise ControllerError(f"task {self.task.name!r}: stroke times must be finite, ≥ 0")
+        if np.any(np.diff(starts) < 0):
+            raise ControllerError(f"task {self.task.name!r}: strokes must start in time order")
+        object.__setattr__(self, "targets", targets)
+        object.__setattr__(self, "starts", starts)
+        object.__setattr__(self, "durations", durations)
+
+    @property
+    def target(self) -> np.ndarray:
+        """Where the last stroke ends."""
+        return np.asarray(self.targets[-1])
+
+    def reference(self, start: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """(s_ref, ṡ_ref) at ``t`` [s after the phase start] from ``start``."""
+        increments = np.diff(self.targets, axis=0, prepend=np.asarray(start)[None])
+        tau = np.clip((t - self.starts) / self.durations, 0.0, 1.0)
+        u = tau**3 * (10.0 - 15.0 * tau + 6.0 * tau**2)
+        du = 30.0 * tau**2 * (1.0 - tau) ** 2 / self.durations
+        return start + u @ increments, du @ increments
+
+
+Entry = SecondOrderEntry | WeightedEntry | StackEntry | MinimumJerkEntry | StrokesEntry
 
 
 @dataclass(frozen=True)
@@ -646,7 +709,8 @@ class MinimumJerkController(_PhasedController):
 
     A :class:`~sotseq.simulation.controller.StackEntry` has ė* = −λe as in
     :mod:`sotseq.simulation.controller`; a
-    :class:`MinimumJerkEntry` has ė* = ṡ_ref(t) − λ(s − s_ref(t)). Integration (midpoint rule,
+    :class:`MinimumJerkEntry` (or :class:`StrokesEntry`, a sequence of them) has
+    ė* = ṡ_ref(t) − λ(s − s_ref(t)). Integration (midpoint rule,
     references at the sub-step times) and joint-limit locking are those of the velocity stack.
 
     Args:
@@ -656,18 +720,34 @@ class MinimumJerkController(_PhasedController):
     """
 
     controller = "minimum-jerk-stack"
-    entry_types = (StackEntry, MinimumJerkEntry)
+    entry_types = (StackEntry, MinimumJerkEntry, StrokesEntry)
 
     def __init__(
-        self, robot: RobotModel, threshold: float = SINGULAR_THRESHOLD, substeps: int = 2
+        self,
+        robot: RobotModel,
+        threshold: float = SINGULAR_THRESHOLD,
+        substeps: int = 2,
+        velocity_limits: bool = False,
     ) -> None:
         super().__init__(robot, substeps)
         self.threshold = threshold
+        self.velocity_limits = velocity_limits
+        self.speeds: list[float] = []  # max q̇ / limit asked for at each solve (velocity_limits)
 
     def velocity(
-        self, state: KinematicState, t: float, active: _Active, step: float
-    ) -> tuple[np.ndarray, bool]:
-        """q̇ ``(nv,)`` at the state and time ``t`` [s], limits over ``step`` [s]; True if hit."""
+        self,
+        state: KinematicState,
+        t: float,
+        active: _Active,
+        step: float,
+        origin: np.ndarray | None = None,
+    ) -> tuple[np.ndarray, bool, bool]:
+        """q̇ ``(nv,)`` at the state and time ``t`` [s], with the position limits checked over
+        ``step`` [s] from ``origin`` (default: the state's q); (q̇, position limit hit,
+        velocity limit hit). With ``velocity_limits``, a q̇ that would take a joint faster
+        than its limit is scaled down as a whole until none is: the stack slows down along
+        its own direction, its contacts (J q̇ = 0) kept, rather than one joint being fixed
+        against the others."""
         jacobians, references = [], []
         for entry, target, start in zip(
             active.phase.entries, active.targets, active.starts, strict=True
@@ -676,6 +756,9 @@ class MinimumJerkController(_PhasedController):
                 t0 = active.phase.t_start + entry.t0
                 target, feedforward = minimum_jerk(start, target, t, t0, entry.duration)
                 reference = feedforward - entry.gain * entry.task.error(state, target)
+            elif isinstance(entry, StrokesEntry):
+                target, feedforward = entry.reference(start, t - active.phase.t_start)
+                reference = feedforward - entry.gain * entry.task.error(state, target)
             elif isinstance(entry, StackEntry):
                 reference = -entry.gain * entry.task.error(state, target)
             else:  # simulate() admits no other entry type
@@ -683,33 +766,52 @@ class MinimumJerkController(_PhasedController):
             jacobians.append(entry.task.jacobian(state, target))
             references.append(reference)
         free = self.limits.controlled.copy()
-        saturated = False
+        limited = False
+        q = state.q if origin is None else origin
         for _ in range(self.limits.count + 1):
             qdot = solve_strict_priority(
                 jacobians, references, np.diag(free), np.zeros(len(free)), self.threshold
             )
             qdot[free == 0] = 0.0  # exactly: SVD round-off leaks ~1e-33
-            hit = self.limits.crossing(state.q, qdot * step, free)
+            hit = self.limits.crossing(q, qdot * step, free)
             if not hit.any():
                 break
             free[hit] = 0.0
-            saturated = True
-        return qdot, saturated
+            limited = True
+        speed = float(np.max(np.abs(qdot) / self.limits.velocity)) if self.velocity_limits else 0.0
+        self.speeds.append(speed)
+        if speed > 1.0:
+            qdot = qdot / speed
+        return qdot, limited, speed > 1.0
 
     def _step(
         self, q: np.ndarray, v: np.ndarray, t: float, active: _Active, h: float
     ) -> tuple[np.ndarray, np.ndarray, bool, bool]:
         model, state = self.robot.model, self._state
-        v1, hit1 = self.velocity(state.update(q), t, active, h)
+        v1, hit1, fast1 = self.velocity(state.update(q), t, active, h)
         q_mid = pin.integrate(model, q, v1 * (h / 2))
-        v2, hit2 = self.velocity(state.update(q_mid), t + h / 2, active, h / 2)
-        return pin.integrate(model, q, v2 * h), v2, hit1 or hit2, False
+        # the step taken is v2·h from q: check the limits over it
+        v2, hit2, fast2 = self.velocity(state.update(q_mid), t + h / 2, active, h, origin=q)
+        return pin.integrate(model, q, v2 * h), v2, hit1 or hit2, fast1 or fast2
 
     def _model_fields(
-        self, entry: StackEntry | MinimumJerkEntry, phase: Phase, start: np.ndarray
+        self, entry: StackEntry | MinimumJerkEntry | StrokesEntry, phase: Phase, start: np.ndarray
     ) -> tuple[float, dict[str, Any]]:
         if isinstance(entry, StackEntry):
             return entry.gain, {"model": "first-order"}
+        if isinstance(entry, StrokesEntry):
+            return 0.0, {
+                "model": "minimum-jerk-strokes",
+                "strokes": [
+                    {
+                        "t0": float(phase.t_start + a),
+                        "duration": float(d),
+                        "target": list(map(float, x)),
+                    }
+                    for a, d, x in zip(entry.starts, entry.durations, entry.targets, strict=True)
+                ],
+                "tracking_gain": float(entry.gain),
+            }
         # no exponential gain describes the profile (JSON has no NaN): gain 0 and its parameters
         return 0.0, {
             "model": "minimum-jerk",

@@ -537,15 +537,15 @@ def minjerk_reach(
 class _PinkGeometry:
     """Where a robot's pink scenarios start and reach.
 
+    The start before its perturbation, and the posture regulariser's reference, is the robot's
+    stance (:attr:`RobotModel.stance`).
+
     Attributes:
-        stance: joint values [rad] set over the reference posture: the start before its
-            perturbation, and the posture regulariser's reference.
         right_reach, left_reach: [m] nominal hand offsets from the hands at the stance.
         jitter: [m] uniform half-width around them.
         perturbed: joints offset by up to ±_PERTURBATION at the start.
     """
 
-    stance: dict[str, float]
     right_reach: np.ndarray
     left_reach: np.ndarray
     jitter: float
@@ -558,16 +558,8 @@ _G1_ARMS = tuple(
     for joint in ("shoulder_pitch", "shoulder_roll", "shoulder_yaw", "elbow")
 )
 _PINK_GEOMETRY = {
-    "talos": _PinkGeometry(
-        {}, _LEVEL_RIGHT_REACH, _LEVEL_LEFT_REACH, _REACH_JITTER, _PERTURBED_JOINTS
-    ),
-    # G1's neutral posture has straight knees, at their limit: stand with them bent
+    "talos": _PinkGeometry(_LEVEL_RIGHT_REACH, _LEVEL_LEFT_REACH, _REACH_JITTER, _PERTURBED_JOINTS),
     "g1": _PinkGeometry(
-        {
-            **{f"{side}_hip_pitch_joint": -0.25 for side in ("left", "right")},
-            **{f"{side}_knee_joint": 0.5 for side in ("left", "right")},
-            **{f"{side}_ankle_pitch_joint": -0.25 for side in ("left", "right")},
-        },
         np.array([0.12, 0.0, 0.05]),
         np.array([0.08, 0.03, 0.05]),
         0.03,
@@ -595,11 +587,7 @@ PINK_SEQUENCE_STACKS = (
 
 
 def _pink_stance(bench: _Bench) -> np.ndarray:
-    q = bench.robot.reference_posture.copy()
-    model = bench.robot.model
-    for name, value in _PINK_GEOMETRY[bench.robot.name].stance.items():
-        q[model.joints[model.getJointId(name)].idx_q] = value
-    return q
+    return bench.robot.stance.copy()
 
 
 def _pink_start(bench: _Bench, rng: np.random.Generator) -> np.ndarray:
