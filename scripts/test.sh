@@ -4,6 +4,15 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 venv="${SOTSEQ_VENV:-.venv}"
+# The browser test of `sotseq view` screenshots its meshcat page in headless Chromium
+# (tests/reports/test_meshcat_view.py, skipped without /usr/bin/chromium). Not in install.sh:
+# the Dockerfile shares it, and the service image needs no browser. Empty package lists get
+# one `apt-get update`; a failure leaves the test skipped (pytest -ra says so), not CI broken.
+if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1 && [ ! -x /usr/bin/chromium ]; then
+    apt-get install -y --no-install-recommends chromium \
+        || { apt-get update && apt-get install -y --no-install-recommends chromium; } \
+        || echo "warning: chromium not installed; the browser test will be skipped" >&2
+fi
 scripts/install.sh "$venv" test  # the install step docker/Dockerfile runs, plus test extras
 venv="$(cd "$venv" && pwd)"
 echo "== ruff"

@@ -106,6 +106,11 @@ class IdentificationError(SotseqError):
     """Identification cannot run as asked (a weighted identification without its reference)."""
 
 
+class ImitationError(SotseqError):
+    """A recognised stack cannot be imitated on the robot asked for (a candidate it lacks,
+    another robot's document, a task no mapping carries)."""
+
+
 class ScenarioError(SotseqError):
     """A scenario could not be generated with the requested settings."""
 
@@ -114,12 +119,19 @@ class OptionalDependencyError(SotseqError):
     """An optional package a feature needs (the pink peer controller, its QP solver) is missing.
 
     Attributes:
-        package: the distribution to install (``pin-pink``, ``daqp``…).
+        package: the distribution to install (``pin-pink``, ``daqp``, ``meshcat``…).
         feature: what needs it.
+        extra: the sotseq extras that install it (``test``, ``view``).
     """
 
-    def __init__(self, package: str, feature: str, detail: str = "") -> None:
+    def __init__(self, package: str, feature: str, detail: str = "", extra: str = "test") -> None:
         self.package = package
         self.feature = feature
-        hint = f"pip install {package!r} (or the 'test' extras: pip install 'sotseq[test]')"
+        self.extra = extra
+        hint = f"pip install {package!r} (or the {extra!r} extras: pip install 'sotseq[{extra}]')"
         super().__init__(f"{feature} needs {package}{f' ({detail})' if detail else ''}: {hint}")
+
+
+class ViewError(SotseqError):
+    """A view of motions cannot be made as asked: an animation file of another type, an MP4
+    without ffmpeg, a frame outside the motion, a viewer server that cannot start."""

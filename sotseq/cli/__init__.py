@@ -10,6 +10,7 @@ handlers; :func:`build_parser` composes them in the order ``sotseq --help`` list
 - :mod:`~sotseq.cli.bags`: ``import-bag``
 - :mod:`~sotseq.cli.batch`: ``batch``
 - :mod:`~sotseq.cli.service`: ``serve``
+- :mod:`~sotseq.cli.view`: ``view``
 
 Library errors (:class:`~sotseq.errors.SotseqError`), unreadable or unwritable files
 (:class:`OSError`) and bad options become one line on stderr and exit code 2; an unexpected
@@ -24,13 +25,31 @@ import sys
 from collections.abc import Sequence
 
 from sotseq import __version__
-from sotseq.cli import bags, batch, human, identification, sequences, service, simulation
+from sotseq.cli import (
+    bags,
+    batch,
+    human,
+    identification,
+    sequences,
+    service,
+    simulation,
+    view,
+)
 from sotseq.cli.options import OneLineParser
 from sotseq.errors import SotseqError
 
 EXIT_ERROR = 2  # bad input, settings or files
 EXIT_INTERNAL = 70  # EX_SOFTWARE: a defect of ours
-COMMAND_GROUPS = (simulation, identification, sequences, human, bags, batch, service)
+COMMAND_GROUPS = (
+    simulation,
+    identification,
+    sequences,
+    human,
+    bags,
+    batch,
+    service,
+    view,
+)
 
 
 def build_parser() -> argparse.ArgumentParser:
