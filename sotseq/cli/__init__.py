@@ -7,6 +7,7 @@ handlers; :func:`build_parser` composes them in the order ``sotseq --help`` list
 - :mod:`~sotseq.cli.identification`: ``identify``, ``projection``, ``evaluate``
 - :mod:`~sotseq.cli.sequences`: ``train``, ``segment``
 - :mod:`~sotseq.cli.human`: ``import-bvh``, ``actions``
+- :mod:`~sotseq.cli.imitation`: ``imitate``
 - :mod:`~sotseq.cli.bags`: ``import-bag``
 - :mod:`~sotseq.cli.batch`: ``batch``
 - :mod:`~sotseq.cli.service`: ``serve``
@@ -30,6 +31,7 @@ from sotseq.cli import (
     batch,
     human,
     identification,
+    imitation,
     sequences,
     service,
     simulation,
@@ -45,6 +47,7 @@ COMMAND_GROUPS = (
     identification,
     sequences,
     human,
+    imitation,
     bags,
     batch,
     service,

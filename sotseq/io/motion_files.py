@@ -44,6 +44,11 @@ ROOT_COLUMNS = ("root_x", "root_y", "root_z", "root_qx", "root_qy", "root_qz", "
 FORMATS = (".npz", ".json", ".csv")
 
 
+def check_motion_path(path: str | os.PathLike[str]) -> str:
+    """The format (suffix) of a motion file name; :class:`MotionFileError` if unsupported."""
+    return _format(Path(path))
+
+
 def _format(path: Path) -> str:
     suffix = path.suffix.lower()
     if suffix not in FORMATS:

@@ -60,7 +60,7 @@ def plot_task_trajectories(
         ax.set_xlabel("t [s]")
     if title:
         fig.suptitle(title)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def window_features(stack: Stack, name: str) -> np.ndarray:
@@ -128,7 +128,7 @@ def plot_identification(stack: Stack, path: str | os.PathLike[str], title: str =
     ax.grid(alpha=0.3)
     if title:
         fig.suptitle(title)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def _jerk_panel(ax: plt.Axes, times: np.ndarray, details: dict[str, float]) -> None:
@@ -187,7 +187,7 @@ def plot_minimum_jerk(
     _coordinates_panel(axes[-1], times, observed, predicted, fit.r2)
     if title:
         fig.suptitle(title)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_projection_norms(
@@ -208,10 +208,10 @@ def plot_projection_norms(
     ax.legend()
     if title:
         ax.set_title(title)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
-def _save(fig: plt.Figure, path: str | os.PathLike[str]) -> Path:
+def save_figure(fig: plt.Figure, path: str | os.PathLike[str]) -> Path:
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -268,7 +268,7 @@ def plot_timeline(
     axes[-1, 0].set_xlabel("t [s]")
     if title:
         fig.suptitle(title, y=1.0)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 ACTION_COLOURS = {
@@ -324,4 +324,4 @@ def plot_actions(
         for effector, count in per.items()
     )
     fig.suptitle(f"{title}\n{counts}" if title else counts, y=1.0, fontsize=9)
-    return _save(fig, path)
+    return save_figure(fig, path)
