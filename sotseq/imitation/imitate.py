@@ -38,7 +38,7 @@ from typing import Any
 
 import numpy as np
 
-from sotseq.errors import ControllerError, ImitationError, UnknownTaskError
+from sotseq.errors import ControllerError, ImitationError, MotionError, UnknownTaskError
 from sotseq.identification.identify import identify_stack
 from sotseq.identification.stack import Stack
 from sotseq.imitation.bodies import FEET, BodyMap, MappedTarget, TargetMapping, measure_body
@@ -133,8 +133,15 @@ class Imitation:
 
 
 def _check_candidates(plan: Plan, teacher: CandidateLibrary, imitator: CandidateLibrary) -> None:
-    """Every name the plan runs must exist on both robots."""
+    """Every name the plan runs must exist on both robots, with targets of its size."""
     for index, segment in enumerate(plan.segments):
+        for task in segment.tasks:
+            size = teacher[task.name].target_dim if task.name in teacher else None
+            if task.target is not None and size is not None and len(task.target) != size:
+                raise ImitationError(
+                    f"segment {index}: task {task.name!r} has a target of {len(task.target)} "
+                    f"values; the candidate's has {size}"
+                )
         names = [*segment.constraints, *(t.name for t in segment.tasks)]
         for name in names:
             if name not in teacher:
@@ -437,7 +444,14 @@ class LiveImitation:
         self.dt = dt
         self.q = imitator.stance.copy()  # at frame self.frames, the first not yet returned
         self.frames = 0
-        self.segments: list[ImitatedSegment] = []
+        self.last: ImitatedSegment | None = None  # the segment extend ran last
+
+    def resume(self, q: np.ndarray, frames: int) -> None:
+        """Go on from configuration ``q`` at frame ``frames`` (another process's state)."""
+        q = np.asarray(q, dtype=float)
+        if q.shape != self.q.shape or not np.all(np.isfinite(q)) or frames < 0:
+            raise ImitationError("resume needs the imitator's finite configuration and a frame ≥ 0")
+        self.q, self.frames = q.copy(), int(frames)
 
     def extend(self, stack: Stack | dict[str, Any], stop: int) -> np.ndarray:
         """Run ``stack`` (a segment decided on the teacher) from the first frame not yet
@@ -461,7 +475,7 @@ class LiveImitation:
         segment = self._runner.segment(start, stop, plan.segments[0], self.dt)
         q, _, _ = self._runner.simulate([segment], self.q, self.dt, stop)
         self.q, self.frames = q[-1], stop  # frame stop: where the next segment starts
-        self.segments.append(segment)
+        self.last = segment
         return q[:-1]
 
 
@@ -478,7 +492,12 @@ def recognise(
         raise ImitationError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
     if mode == "stack":
         return identify_stack(motion, candidates)
-    segmentation = segment_motion(motion, candidates)
+    try:
+        segmentation = segment_motion(motion, candidates)
+    except MotionError:  # shorter than one segment
+        if mode == "segments":
+            raise
+        return identify_stack(motion, candidates)
     if mode == "segments" or len(segmentation.segments) > 1:
         return segmentation
     return identify_stack(motion, candidates)

@@ -22,6 +22,7 @@ CONTACT_REASONS = ("contact", "given")  # held where they are when the motion st
 HOLD_REASONS = (*CONTACT_REASONS, "held", "balance")  # the others: where the segment starts
 SECOND_ORDER = "second-order"
 MINIMUM_JERK = ("minimum-jerk", "minimum-jerk-path")
+MODELS = ("exponential", "posture-regulariser", SECOND_ORDER, *MINIMUM_JERK)
 
 
 @dataclass(frozen=True)
@@ -89,7 +90,9 @@ def _floats(value: Any, what: str) -> np.ndarray | None:
 
 
 def _number(value: Any, what: str) -> float | None:
-    if value is None:
+    """A finite number, or None for null (and for NaN: a Stack's document writes a model
+    without that parameter, a minimum jerk's gain, as NaN)."""
+    if value is None or (isinstance(value, float) and np.isnan(value)):
         return None
     if isinstance(value, bool) or not isinstance(value, int | float) or not np.isfinite(value):
         raise ImitationError(f"{what} must be a finite number or null, got {value!r}")
@@ -102,6 +105,11 @@ def _task(document: Any, where: str) -> PlannedTask:
     name, model = document.get("name"), document.get("model")
     if not isinstance(name, str) or not isinstance(model, str):
         raise ImitationError(f"{where}: a task needs a string 'name' and 'model'")
+    if model not in MODELS:
+        raise ImitationError(
+            f"{where}: task {name!r} follows an unknown model {model!r} "
+            f"(known: {', '.join(MODELS)})"
+        )
     parameters = document.get("parameters") or {}
     if not isinstance(parameters, dict):
         raise ImitationError(f"{where}: task {name!r}: 'parameters' must be an object")

@@ -247,6 +247,9 @@ def test_a_stack_of_another_robot_is_refused(reach):
         lambda d: d["tasks"][0].update(gain=True),
         lambda d: d.update(t_start=-1.0),
         lambda d: d["constraints"].append({"reason": "contact"}),
+        lambda d: d["tasks"][0].update(target=[0.4] * 10),
+        lambda d: d["tasks"][0].update(target=[0.4, 0.1]),
+        lambda d: d["tasks"][0].update(model="foo"),
     ],
 )
 def test_malformed_documents_are_refused(reach, change):
@@ -254,6 +257,28 @@ def test_malformed_documents_are_refused(reach, change):
     change(document)
     with pytest.raises(ImitationError):
         imitate(document, reach[0], "g1")
+
+
+def test_a_nan_gain_is_an_unidentified_one(reach):
+    """A Stack's own document writes a parameter its model lacks (a minimum jerk's gain) as
+    NaN: read as null, so the task is reported, not refused."""
+    document = _stack_document(reach)
+    document["tasks"][0]["gain"] = float("nan")
+    report = imitation_report(imitate(document, reach[0], "g1"))
+    assert report["not_imitated"][0]["reason"] == "its gain is unidentifiable"
+
+
+def test_live_imitation_resumes_only_from_a_valid_state(reach):
+    live = LiveImitation("talos", "g1", reach[0].q[0], reach[0].dt)
+    with pytest.raises(ImitationError):
+        live.resume(np.full(3, np.nan), 0)
+    live.resume(live.q, 100)
+    assert live.extend(stack_to_json(reach[1]), 150).shape == (50, live.q.shape[0])
+
+
+def test_a_motion_shorter_than_a_segment_is_imitated_as_one_stack():
+    motion = generate("reach-task", seed=0, duration=0.25).motion
+    assert recognise(motion).__class__.__name__ == "Stack"
 
 
 def test_an_unknown_robot_is_refused(reach):
