@@ -9,9 +9,12 @@
    server's ``closed`` summary, the per-frame server time (segmenting, and from read off the
    socket to queued), the event latency (deciding frame read → event sent) and the
    identification times; from the client, the lag of events behind the frames they were
-   decided on.
+   decided on. With ``--imitate ROBOT``, the stream also imitates its segments on ROBOT: the
+   decision delay, the imitation latency (deciding frame read → imitation sent) and the
+   imitations' times.
 
 Usage: python benchmarks/serving.py [--clients 16] [--requests 50] [--workers 1] [--stream 30]
+    [--imitate g1]
 """
 
 from __future__ import annotations
@@ -98,6 +101,7 @@ def main() -> None:
     parser.add_argument("--requests", type=int, default=50, help="per client")
     parser.add_argument("--workers", type=int, default=1, help="service worker processes")
     parser.add_argument("--stream", type=float, default=30.0, help="[s] streamed (0: skip)")
+    parser.add_argument("--imitate", default=None, help="robot the stream imitates on")
     args = parser.parse_args()
 
     motion = generate("reach-task", seed=0, noise=1e-3).motion
@@ -131,7 +135,8 @@ def main() -> None:
             )
             if args.stream > 0:
                 boxing = generate("boxing", seed=11, noise=1e-3, duration=args.stream).motion
-                report = stream_motion(url.replace("http://", "ws://"), boxing)
+                ws_url = url.replace("http://", "ws://")
+                report = stream_motion(ws_url, boxing, imitate=args.imitate)
                 closed = report.closed
                 labels = sum(e["type"] == "label" for e in report.events)
                 print(
@@ -148,6 +153,16 @@ def main() -> None:
                     f"{percentile_ms(report.lags, 99):.0f} ms, "
                     f"max {np.max(report.lags) * 1e3:.0f} ms"
                 )
+                if args.imitate:
+                    print(
+                        f"  imitation on {args.imitate}: {len(report.imitations)} messages, "
+                        f"{len(report.imitated())} frames; decision delay "
+                        f"{_ms(closed['decision_delay_ms'])}\n  imitation latency (deciding "
+                        f"frame read to imitation sent) {_ms(closed['imitation_latency_ms'])}"
+                        f"\n  imitations {closed['imitation_ms']['count']}: "
+                        f"{_ms(closed['imitation_ms'])}; at most "
+                        f"{closed['imitations_waiting_max']} waiting"
+                    )
         finally:
             server.terminate()
             server.wait(timeout=30)

@@ -33,6 +33,7 @@ from service.routers import (
     bags,
     health,
     identification,
+    imitation,
     mocap,
     models,
     robots,
@@ -87,7 +88,7 @@ def create_app(settings: ServiceSettings | None = None) -> FastAPI:
     app.add_middleware(RequestIds)  # added last: the outermost, around everything else
     install_error_handlers(app)
     app.include_router(health.router)
-    for resource in (robots, identification, segmentation, mocap, bags, models, stream):
+    for resource in (robots, identification, segmentation, imitation, mocap, bags, models, stream):
         app.include_router(resource.router, prefix="/v1")
     return app
 

@@ -28,6 +28,8 @@ class StreamReport:
             first frame was sent) added.
         closed: the server's last message (frames, server-side processing times [ms]).
         errors: error events.
+        imitations: with ``imitate``, the ``imitation`` messages in order, each with
+            ``received`` added.
         lags: for each event, [s] between sending the frame it was decided on (its ``t``) and
             receiving it: how far behind the stream the server runs.
     """
@@ -37,6 +39,12 @@ class StreamReport:
     closed: dict[str, Any] = field(default_factory=dict)
     errors: list[dict[str, Any]] = field(default_factory=list)
     lags: list[float] = field(default_factory=list)
+    imitations: list[dict[str, Any]] = field(default_factory=list)
+
+    def imitated(self) -> np.ndarray:
+        """The imitator's configurations ``(n, nq)`` of the frames imitated, from the first."""
+        rows = [row for message in self.imitations for row in message["q"]]
+        return np.array(rows, dtype=float)
 
     def frame_labels(self, n_frames: int, dt: float) -> list[str | None]:
         """Each frame's label, from the ``label`` events (a segment's label until the next)."""
@@ -50,12 +58,19 @@ class StreamReport:
 
 
 async def stream_motion_async(
-    url: str, motion: Motion, model: str | None = None, realtime: bool = True
+    url: str,
+    motion: Motion,
+    model: str | None = None,
+    realtime: bool = True,
+    imitate: str | None = None,
 ) -> StreamReport:
-    """Send ``motion`` frame by frame to ``url`` (``ws://host:port``), paced at its rate."""
-    query = {"robot": motion.robot, "dt": motion.dt}
+    """Send ``motion`` frame by frame to ``url`` (``ws://host:port``), paced at its rate;
+    with ``imitate``, the ended segments are run on that robot too."""
+    query: dict[str, Any] = {"robot": motion.robot, "dt": motion.dt}
     if model:
         query["model"] = model
+    if imitate:
+        query["imitate"] = imitate
     if motion.contacts:
         query["contacts"] = ",".join(motion.contacts)
     async with websockets.connect(f"{url}/v1/stream?{urlencode(query)}", max_size=None) as ws:
@@ -87,6 +102,9 @@ async def stream_motion_async(
                     report.errors.append(message)
                     continue
                 message["received"] = now
+                if message["type"] == "imitation":
+                    report.imitations.append(message)
+                    continue
                 frame = round(message["t"] / motion.dt)
                 if frame in sent:
                     report.lags.append(now - sent[frame])
@@ -97,10 +115,14 @@ async def stream_motion_async(
 
 
 def stream_motion(
-    url: str, motion: Motion, model: str | None = None, realtime: bool = True
+    url: str,
+    motion: Motion,
+    model: str | None = None,
+    realtime: bool = True,
+    imitate: str | None = None,
 ) -> StreamReport:
     """Blocking :func:`stream_motion_async`."""
-    return asyncio.run(stream_motion_async(url, motion, model, realtime))
+    return asyncio.run(stream_motion_async(url, motion, model, realtime, imitate))
 
 
 def percentile_ms(values: list[float], q: float) -> float:

@@ -1,8 +1,8 @@
 """Heavy work bounded in time and memory: compute slots, the request deadline, memory estimates.
 
-A request that computes (identify, segment, bvh, actions) runs its work off the event loop in a
-daemon thread (:func:`off_loop`), and its heaviest part holding one of the app's compute slots
-(:meth:`ComputePool.run`). Both are bounded by the request's :class:`Deadline`
+A request that computes (identify, segment, bvh, actions, imitate) runs its work off the event
+loop in a daemon thread (:func:`off_loop`), and its heaviest part holding one of the app's
+compute slots (:meth:`ComputePool.run`). Both are bounded by the request's :class:`Deadline`
 (``request_timeout`` seconds from the moment the route starts):
 
 - waiting for a slot longer than the deadline is a 503 (``Retry-After``);
@@ -41,6 +41,11 @@ BYTES_PER_NV2 = 2 * 8  # two (nv, nv) float64 arrays per frame
 BYTES_PER_ROW_NV = 12  # 1.5 copies of the stacked task Jacobians (rows × nv float64)
 BYTES_FIXED = 16 * 2**20  # per request: model data, the library, arenas
 SEGMENTATION_SHARE = 0.6  # of the identification estimate (measured 0.56–0.6)
+# Imitation simulates the imitator frame after frame and keeps its (T, nq) configurations and
+# the report's per-frame errors: measured (peak RSS growth of `imitate` then
+# `imitation_report`, boxing segments from Talos onto G1, 4 001 and 8 001 frames) 8.2 and
+# 12.2 MiB, about 1 KiB per frame more; the estimate gives 24 and 32 MiB.
+IMITATION_BYTES_PER_FRAME = 2 * 2**10
 
 
 @dataclass
@@ -217,6 +222,12 @@ def identification_bytes(frames: int, nv: int, rows: int) -> int:
     velocity coordinates against candidates of ``rows`` task rows in all (see the constants)."""
     per_frame = BYTES_PER_NV2 * nv * nv + BYTES_PER_ROW_NV * rows * nv
     return BYTES_FIXED + frames * per_frame
+
+
+def imitation_bytes(frames: int) -> int:
+    """Estimated peak memory [bytes] of imitating ``frames`` frames (the simulation and its
+    report; recognising the stack first is an identification)."""
+    return BYTES_FIXED + frames * IMITATION_BYTES_PER_FRAME
 
 
 def check_memory(estimate: int, limit: int, what: str) -> None:

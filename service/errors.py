@@ -1,7 +1,9 @@
 """The API's error contract: every refusal is JSON with a one-line ``detail``.
 
-- :class:`~sotseq.errors.SotseqError` (the library's) is a 400 (bad input), or a 413 for a
-  too-long motion; its ``detail`` is the library's message.
+- :class:`~sotseq.errors.SotseqError` (the library's) is a 400 (bad input), a 413 for a
+  too-long motion, or a 422 for a stack that cannot be imitated on the robot asked for (an
+  :class:`~sotseq.errors.ImitationError`: a candidate the imitator lacks, another robot's
+  document); its ``detail`` is the library's message.
 - A request that fails validation is a 422 whose ``detail`` lists the errors as FastAPI does
   (``loc``, ``msg``, ``type``), with ``message`` summing them up on one line. The ``input``
   of an error is echoed only when it is a short, renderable scalar: FastAPI's own handler
@@ -10,8 +12,9 @@
   5xx carries the request id (:mod:`service.middleware`).
 
 The 413 of a request too big to compute (its estimated memory) and the 503 of the deadline
-come from :mod:`service.compute`. :data:`ERRORS` and :data:`COMPUTE_ERRORS` document these in
-the OpenAPI responses of the routes that can give them.
+come from :mod:`service.compute`. :data:`ERRORS`, :data:`COMPUTE_ERRORS` and
+:data:`IMITATION_ERRORS` document these in the OpenAPI responses of the routes that can give
+them.
 """
 
 from __future__ import annotations
@@ -29,7 +32,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from service.middleware import one_line, request_id_of
 from service.responses import FiniteJSONResponse, render_json
 from service.schemas import Problem
-from sotseq.errors import MotionTooLongError, SotseqError
+from sotseq.errors import ImitationError, MotionTooLongError, SotseqError
 
 MAX_ECHO_CHARS = 80  # a string input longer than this is not echoed in a validation error
 MAX_LISTED_ERRORS = 20  # validation errors listed in one answer (the rest are counted)
@@ -51,15 +54,26 @@ COMPUTE_ERRORS: dict[int | str, dict[str, Any]] = {
     **ERRORS,
     503: {"model": Problem, "description": "no compute slot, or no answer, within the deadline"},
 }
+IMITATION_ERRORS: dict[int | str, dict[str, Any]] = {
+    **COMPUTE_ERRORS,
+    422: {
+        "model": ValidationProblem | Problem,
+        "description": "the request does not fit the schema (a list of errors), or its stack "
+        "cannot be imitated on the robot asked for (one line)",
+    },
+}
 
 
 def status_of(error: SotseqError) -> int:
-    """The HTTP status of a library error: 413 for a too-long motion, else 400."""
-    return 413 if isinstance(error, MotionTooLongError) else 400
+    """The HTTP status of a library error: 413 for a too-long motion, 422 for a stack that
+    cannot be imitated as asked, else 400."""
+    if isinstance(error, MotionTooLongError):
+        return 413
+    return 422 if isinstance(error, ImitationError) else 400
 
 
 async def library_error(request: Request, exc: SotseqError) -> JSONResponse:
-    """A :class:`SotseqError` as ``{"detail": message}`` (400, or 413)."""
+    """A :class:`SotseqError` as ``{"detail": message}`` (400, 413 or 422)."""
     return FiniteJSONResponse({"detail": one_line(str(exc))}, status_code=status_of(exc))
 
 
@@ -134,4 +148,11 @@ def install_error_handlers(app: Any) -> None:
     app.exception_handler(StarletteHTTPException)(http_error)
 
 
-__all__ = ["COMPUTE_ERRORS", "ERRORS", "HTTPException", "install_error_handlers", "status_of"]
+__all__ = [
+    "COMPUTE_ERRORS",
+    "ERRORS",
+    "IMITATION_ERRORS",
+    "HTTPException",
+    "install_error_handlers",
+    "status_of",
+]

@@ -7,7 +7,7 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-from service.compute import identification_bytes
+from service.compute import identification_bytes, imitation_bytes
 from service.dependencies import robot_named
 from service.schemas import BvhIn
 from sotseq.errors import BagError
@@ -47,6 +47,13 @@ def identification_estimate(
     library = library if library is not None else load_candidates(robot)
     rows = sum(task.dim for task in library)
     return identification_bytes(frames if frames is not None else motion.n_frames, robot.nv, rows)
+
+
+def imitation_estimate(motion: Motion, recognising: bool) -> int:
+    """Estimated peak bytes of imitating ``motion``, after ``recognising`` its stack or
+    segments (an identification, whose arrays are freed before the imitation runs)."""
+    imitating = imitation_bytes(motion.n_frames)
+    return max(identification_estimate(motion), imitating) if recognising else imitating
 
 
 def recording_estimate(recording: Recording) -> int:

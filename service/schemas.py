@@ -102,6 +102,56 @@ class SegmentRequest(BaseModel):
     model: str = Field(default=DEFAULT_MODEL, pattern=NAME_PATTERN)
 
 
+class MappingIn(BaseModel):
+    """How targets are carried from the teacher's body to the imitator's
+    (:class:`~sotseq.imitation.TargetMapping`)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    frame: Literal["shoulder", "root"] = Field(
+        default="shoulder", description="hand targets from the shoulder, or from the ground frame"
+    )
+    scale: Literal["limb", "stature", "none"] = Field(
+        default="limb",
+        description="hands by arm length and other points by stature, all by stature, or none",
+    )
+
+
+class ImitateRequest(BaseModel):
+    """The teacher's motion and the robot to run it on; ``stack`` skips the recognition."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    motion: MotionIn = Field(description="the teacher's motion")
+    on: str = Field(max_length=64, description="the imitator: a registry robot (GET /v1/robots)")
+    mode: Literal["auto", "stack", "segments"] | None = Field(
+        default=None,
+        description="what to recognise: one stack, segments, or (auto, the default) segments "
+        "when there are several",
+    )
+    mapping: MappingIn = Field(default_factory=MappingIn)
+    stack: dict[str, Any] | None = Field(
+        default=None,
+        description="a `sotseq/stack/v1` or `sotseq/segments/v1` document recognised on this "
+        "motion (as /v1/identify, /v1/segment or an earlier /v1/imitate gives it), imitated "
+        "instead of recognising again",
+    )
+
+
+class ImitateResponse(BaseModel):
+    motion: dict[str, Any] = Field(
+        description="the imitator's motion (`sotseq/motion/v1`), on the teacher's clock"
+    )
+    stack: dict[str, Any] | None = Field(
+        description="the document recognised and imitated (`sotseq/stack/v1` or "
+        "`sotseq/segments/v1`); null when the request carried it"
+    )
+    report: dict[str, Any] = Field(
+        description="what the imitator reached, how fast, limits, balance "
+        "(`sotseq/imitation-report/v1`)"
+    )
+
+
 class BvhIn(BaseModel):
     """A motion-capture recording: the BVH file's text, and how to read and map it."""
 

@@ -23,14 +23,14 @@ class ServiceSettings(BaseSettings):
         training_workers: training jobs run at once (the rest wait in the queue).
         training_queue: training jobs that may wait for a free training worker (each holds
             its demonstrations in memory); a submission beyond is refused with 503.
-        compute_slots: identify/segment/bvh/actions requests computed at once per worker (the
-            rest wait, up to ``request_timeout``); streams are not held back by it.
+        compute_slots: identify/segment/bvh/actions/imitate requests computed at once per
+            worker (the rest wait, up to ``request_timeout``); streams are not held back by it.
         blas_threads: BLAS threads per worker process.
-        request_timeout: [s] deadline of an identify/segment/bvh/actions request, from the
+        request_timeout: [s] deadline of an identify/segment/bvh/actions/imitate request, from the
             moment its body is read: waiting for a compute slot or computing beyond it is a
             503. A computation past its deadline finishes in the background, holding its
             slot (threads cannot be stopped); only its answer is dropped.
-        max_request_bytes: estimated peak memory one identify/segment/actions request may
+        max_request_bytes: estimated peak memory one identify/segment/actions/imitate request may
             need (frames × the robot's and candidates' per-frame arrays, see
             :mod:`service.compute`); 413 beyond, before any computing. With
             ``compute_slots`` it bounds the memory of the work in progress.
@@ -51,9 +51,9 @@ class ServiceSettings(BaseSettings):
             or ``thread``.
         stream_pool_size: processes (or threads) of that pool, shared by the worker's
             streams.
-        stream_max_identifications: identifications one stream may have waiting; beyond
-            (the threads cannot keep up with the segments it decides), an ``error`` event
-            "the server falls behind" and close code 1013.
+        stream_max_identifications: identifications one stream may have waiting, and
+            imitations (``imitate=``); beyond (the pool cannot keep up with the segments it
+            decides), an ``error`` event "the server falls behind" and close code 1013.
     """
 
     # An empty variable (SOTSEQ_API_KEY= in a compose file) means unset, not an empty key.

@@ -140,3 +140,20 @@ def deadline(seconds: float) -> Iterator[None]:
     finally:
         signal.setitimer(signal.ITIMER_REAL, 0)
         signal.signal(signal.SIGALRM, previous)
+
+
+async def stream_opening(url: str, query: str) -> tuple[list[dict[str, Any]], int | None]:
+    """The events of a ``WS /v1/stream`` opened on ``url`` (``ws://…``) with ``query`` until
+    the server closes it, and its close code."""
+    import json
+
+    import websockets
+
+    answers = []
+    async with websockets.connect(f"{url}/v1/stream{query}") as ws:
+        try:
+            async for text in ws:
+                answers.append(json.loads(text))
+        except websockets.ConnectionClosedError:
+            pass
+        return answers, ws.close_code

@@ -12,13 +12,20 @@ completes the events in decision order as their identifications finish and sends
 events are those the synchronous segmenter decides on the same frames; only when they are sent
 changes.
 
+With ``imitate=ROBOT``, every ended segment is also run on that robot
+(:class:`~sotseq.imitation.LiveImitation`), on the same pool, each from where the previous one
+left the imitator: ``imitation`` messages carry its configurations for the segment's frames
+(at most :data:`IMITATION_MESSAGE_FRAMES` a message), the frames covered contiguously from the
+stream's first, with the decision delay and the latency; the ``closed`` summary sums them up.
+
 What a client can get wrong is answered on the stream, never by dropping it:
 
 - a malformed message (binary, not JSON, ``NaN``, nesting too deep, longer than
   ``stream_max_message_bytes``, not an object, wrong types, a frame off the period or off the
   robot) is an ``error`` event; the frame is not used and the stream goes on;
-- a stream that cannot start (unknown robot or model, a model trained for another robot, bad
-  ``dt`` or contacts, a query that does not validate) is an ``error`` event, then close 1008;
+- a stream that cannot start (unknown robot, imitator or model, a model trained for another
+  robot, bad ``dt`` or contacts, a query that does not validate) is an ``error`` event, then
+  close 1008;
 - more than ``max_streams`` streams at once: an ``error`` event, then close 1013;
 - more than ``stream_max_backlog`` messages waiting to be processed (a burst faster than the
   server segments): a "too fast" ``error`` event, then close 1013 — messages are read as they
@@ -28,7 +35,10 @@ What a client can get wrong is answered on the stream, never by dropping it:
   with the segments the stream decides): an ``error`` event "the server falls behind", then
   close 1013 — events are never dropped or changed to catch up;
 - an identification that fails on the client's frames: an ``error`` event in the place of its
-  event, and the stream goes on.
+  event, and the stream goes on;
+- more than ``stream_max_identifications`` imitations waiting: as identifications, close 1013;
+- a segment that cannot be imitated (a candidate the imitator lacks): an ``error`` event in the
+  place of its imitation; the next imitation covers its frames, and the stream goes on.
 
 A stream's memory is bounded: the segmenter keeps a bounded window of frames, at most
 ``stream_max_identifications`` segments wait for identification (each holds references to
@@ -45,7 +55,7 @@ import os
 import threading
 import time
 import uuid
-from collections import deque
+from collections import OrderedDict, deque
 from concurrent.futures import BrokenExecutor, Executor, ProcessPoolExecutor, ThreadPoolExecutor
 from concurrent.futures import Future as ConcurrentFuture
 from dataclasses import dataclass
@@ -58,15 +68,16 @@ from threadpoolctl import threadpool_limits
 
 from service.dependencies import AppSettings, ModelFolders, model_named, robot_named
 from service.middleware import ParsedBodyRoute, one_line
-from service.responses import render_json
+from service.responses import finite, render_json
 from service.schemas import NAME_PATTERN
 from service.settings import ServiceSettings
 from sotseq.errors import SotseqError
 from sotseq.identification import IdentificationSettings
+from sotseq.imitation import LiveImitation
 from sotseq.io.files import parse_json
 from sotseq.motion import MAX_TIMESTAMP
 from sotseq.robots.candidates import load_candidates
-from sotseq.robots.model import load_robot
+from sotseq.robots.model import RobotModel, load_robot
 from sotseq.sequences.sequence_model import DEFAULT_MODEL
 from sotseq.sequences.streaming import (
     IdentifiedSegment,
@@ -80,6 +91,8 @@ logger = logging.getLogger(__name__)
 router = APIRouter(route_class=ParsedBodyRoute)
 
 TIMED_FRAMES = 10_000  # processing-time percentiles are over this many most recent frames
+IMITATION_MESSAGE_FRAMES = 200  # imitated frames per message (G1: ~150 kB of JSON)
+LIVE_IMITATIONS = 8  # imitators a pool process keeps built (one per stream it serves)
 POLICY_VIOLATION, INTERNAL_ERROR, TRY_AGAIN_LATER = 1008, 1011, 1013
 
 
@@ -104,8 +117,10 @@ async def stream(
     model: Annotated[str, Query(pattern=NAME_PATTERN)] = DEFAULT_MODEL,
     dt: Annotated[float, Query()] = 0.005,
     contacts: Annotated[str | None, Query(max_length=4096)] = None,
+    imitate: Annotated[str | None, Query(max_length=64)] = None,
 ) -> None:
-    """Frames in (``{"t", "q"}``, then ``{"type": "end"}``), events out as decided."""
+    """Frames in (``{"t", "q"}``, then ``{"type": "end"}``), events out as decided; with
+    ``imitate``, the ended segments run on that robot (``imitation`` messages)."""
     await websocket.accept()
     state = websocket.app.state
     if state.streams >= settings.max_streams:
@@ -120,22 +135,27 @@ async def stream(
     try:
         try:
             segmenter = await asyncio.to_thread(_segmenter, folders, robot, model, dt, contacts)
+            imitator = None if imitate is None else await asyncio.to_thread(_imitator, imitate)
         except (SotseqError, HTTPException) as exc:
             detail = exc.detail if isinstance(exc, HTTPException) else str(exc)
             await _close_with_error(websocket, detail, POLICY_VIOLATION)
             return
-        await _send(
-            websocket,
-            {
-                "type": "ready",
-                "robot": robot,
-                "model": segmenter.model.name,
-                "dt": dt,
-                "width": segmenter.width,
-                "joint_names": segmenter.robot.joint_names,
-            },
-        )
-        await _serve_stream(websocket, segmenter, settings)
+        ready: dict[str, Any] = {
+            "type": "ready",
+            "robot": robot,
+            "model": segmenter.model.name,
+            "dt": dt,
+            "width": segmenter.width,
+            "joint_names": segmenter.robot.joint_names,
+        }
+        if imitator is not None:
+            ready["imitate"] = {
+                "robot": imitator.name,
+                "nq": imitator.nq,
+                "joint_names": imitator.joint_names,
+            }
+        await _send(websocket, ready)
+        await _serve_stream(websocket, segmenter, settings, imitator)
     except (WebSocketDisconnect, OSError):  # the client went away mid-answer
         logger.debug("stream client disconnected")
     finally:
@@ -155,6 +175,14 @@ def _segmenter(
         )
     chosen = names.default_contacts if contacts is None else contacts.split(",")
     return StreamSegmenter(names, found, dt, contacts=[c for c in chosen if c])
+
+
+def _imitator(name: str) -> RobotModel:
+    """The robot ``imitate=`` names (registry robots only)."""
+    try:
+        return robot_named(name)
+    except SotseqError as exc:
+        raise SotseqError(f"imitate: {exc}") from None
 
 
 async def _send(websocket: WebSocket, document: dict[str, Any]) -> None:
@@ -202,22 +230,44 @@ class StreamTiming:
     - ``event_latency_ms``: from the deciding frame read off the socket to the event sent
       (its identification and any waiting for the pool or for the events before it);
     - ``identification_ms``: one identification on the pool;
-    - ``identifications_waiting_max``: most identifications waiting at once.
+    - ``identifications_waiting_max``: most identifications waiting at once;
+
+    and, when the stream imitates:
+
+    - ``decision_delay_ms``: stream time from an ended segment's last frame to the frame it was
+      decided at (the boundary test's look-ahead);
+    - ``imitation_latency_ms``: from that deciding frame read off the socket to the last
+      message of the segment's imitation sent (its identification, the imitations before it,
+      its own);
+    - ``imitation_ms``: one segment's imitation on the pool;
+    - ``imitations_waiting_max``: most imitations waiting at once (the running one included).
     """
 
-    def __init__(self) -> None:
+    def __init__(self, imitating: bool = False) -> None:
         self.processing, self.frame = Durations(), Durations()
         self.event, self.identification = Durations(), Durations()
         self.waiting_max = 0
+        self.imitating = imitating
+        self.decision_delay, self.imitation_latency = Durations(), Durations()
+        self.imitation = Durations()
+        self.imitations_waiting_max = 0
 
     def summary(self) -> dict[str, Any]:
-        return {
+        summary: dict[str, Any] = {
             "processing_ms": self.processing.summary(),
             "frame_ms": self.frame.summary(),
             "event_latency_ms": self.event.summary(),
             "identification_ms": self.identification.summary(),
             "identifications_waiting_max": self.waiting_max,
         }
+        if self.imitating:
+            summary |= {
+                "decision_delay_ms": self.decision_delay.summary(),
+                "imitation_latency_ms": self.imitation_latency.summary(),
+                "imitation_ms": self.imitation.summary(),
+                "imitations_waiting_max": self.imitations_waiting_max,
+            }
+        return summary
 
 
 def read_message(received: dict[str, Any], max_bytes: int) -> dict[str, Any]:
@@ -334,6 +384,7 @@ class _Outgoing:
     identification if it needs one) or a ready ``document`` (an error event)."""
 
     received: float  # perf_counter when the message that caused it was read off the socket
+    decided: int = 0  # the frame it was decided at (the last received then)
     pending: PendingEvent | None = None
     identification: ConcurrentFuture[tuple[IdentifiedSegment, float]] | None = None
     document: dict[str, Any] | None = None
@@ -407,10 +458,225 @@ def stream_pool(settings: ServiceSettings) -> Executor:
     )
 
 
+ImitationKey = tuple[str, str, tuple[float, ...], float]  # teacher, imitator, teacher q0, dt
+_LIVE: OrderedDict[ImitationKey, LiveImitation] = OrderedDict()  # in a pool process
+
+
+def imitate_segment(
+    key: ImitationKey,
+    q: np.ndarray,
+    frames: int,
+    stack: dict[str, Any],
+    stop: int,
+    built: dict[ImitationKey, LiveImitation] | None = None,
+) -> tuple[np.ndarray, np.ndarray, float]:
+    """On the pool: ``stack`` run on the imitator of ``key`` from its configuration ``q`` at
+    frame ``frames`` to frame ``stop`` — the configurations ``(stop − frames, nq)``, the one at
+    ``stop`` (where the next segment starts) and how long it took [s].
+
+    The imitator is built once per key, in ``built`` (a thread pool: the stream's own) or in
+    the process's last :data:`LIVE_IMITATIONS`; the state it resumes from travels with each
+    call, as a stream's calls may land in different processes.
+
+    Raises:
+        ImitationError: the stack needs a candidate the imitator lacks.
+    """
+    began = time.perf_counter()
+    cache = _LIVE if built is None else built
+    live = cache.get(key)
+    if live is None:
+        teacher, robot, q0, dt = key
+        live = LiveImitation(teacher, robot, np.array(q0), dt)
+        cache[key] = live
+        while len(cache) > LIVE_IMITATIONS:
+            cache.pop(next(iter(cache)))
+    elif isinstance(cache, OrderedDict):
+        cache.move_to_end(key)
+    live.resume(q, frames)
+    rows = live.extend(stack, stop)
+    return rows, live.q, time.perf_counter() - began
+
+
+def on_stream_clock(stack: dict[str, Any], offset: float) -> dict[str, Any]:
+    """A segment's stack document moved ``offset`` [s] later, onto the stream's clock.
+
+    The stream identifies each segment on its own frames (the segment and a filter window
+    before it), so its stack's times — the window, the minimum-jerk onsets ``t0`` — count from
+    the first of them; :meth:`LiveImitation.extend` reads them from the stream's first frame.
+    """
+    moved = dict(stack)
+    for name in ("t_start", "t_end"):
+        if isinstance(moved.get(name), int | float):
+            moved[name] += offset
+    tasks = []
+    for task in stack.get("tasks") or []:
+        parameters = task.get("parameters") or {}
+        if isinstance(parameters.get("t0"), int | float):
+            task = {**task, "parameters": {**parameters, "t0": parameters["t0"] + offset}}
+        tasks.append(task)
+    moved["tasks"] = tasks
+    return moved
+
+
+def _defect(doing: str) -> StreamEnd:
+    """The end of a stream on a defect of ours while ``doing``: logged with its traceback
+    under a stream id the client is told to quote."""
+    stream_id = uuid.uuid4().hex
+    logger.exception("stream %s failed %s", stream_id, doing)
+    detail = f"internal error; the stream is closed (quote stream id {stream_id})"
+    return StreamEnd(detail, INTERNAL_ERROR)
+
+
+def _renew_pool(websocket: WebSocket, pool: Executor) -> None:
+    """A pool process died (killed, out of memory): a new pool for the worker's next streams."""
+    state = websocket.app.state
+    if state.stream_pool is pool:
+        logger.error("the stream pool broke; starting a new one")
+        state.stream_pool = stream_pool(state.settings)
+        state.stream_pool.submit(int)
+
+
+@dataclass(frozen=True)
+class _EndedSegment:
+    """An ended segment to imitate: its stack on the stream's clock, its end (exclusive), the
+    frame it was decided at, and when that frame was read off the socket (``perf_counter``)."""
+
+    stack: dict[str, Any]
+    stop: int
+    decided: int
+    received: float
+
+
+class _Imitator:
+    """Runs a stream's ended segments on another robot in order, on the stream pool, each from
+    where the previous one left the imitator, and sends their configurations
+    (``imitation`` messages). The sender only :meth:`queue` s; at most ``limit`` wait."""
+
+    def __init__(
+        self,
+        websocket: WebSocket,
+        segmenter: StreamSegmenter,
+        robot: RobotModel,
+        limit: int,
+        timing: StreamTiming,
+        sending: asyncio.Lock,
+    ) -> None:
+        self.websocket, self.segmenter, self.robot = websocket, segmenter, robot
+        self.limit, self.timing, self.sending = limit, timing, sending
+        self.backlog: asyncio.Queue[_EndedSegment | None] = asyncio.Queue()
+        self.running: ConcurrentFuture[Any] | None = None
+        self.failure: StreamEnd | None = None
+        self.key: ImitationKey | None = None
+        self.q, self.frames = robot.stance.copy(), 0  # the imitator at the first frame not run
+        self.built: dict[ImitationKey, LiveImitation] = {}  # a thread pool's, this stream's
+
+    def start(self, teacher_q0: np.ndarray) -> None:
+        """The stream's first configuration: where the teacher's targets are mapped from."""
+        teacher = self.segmenter.robot.source or self.segmenter.robot.name
+        self.key = (teacher, self.robot.name, tuple(map(float, teacher_q0)), self.segmenter.dt)
+
+    def _frame(self, t: float) -> int:
+        return round((t - self.segmenter.t0) / self.segmenter.dt)
+
+    def queue(
+        self, pending: PendingEvent, stack: dict[str, Any], decided: int, received: float
+    ) -> StreamEnd | None:
+        """Queue an ended segment (``pending``, its stack document as the client gets it,
+        decided at frame ``decided``, read at ``received``); why the stream must close if more
+        than ``limit`` imitations would wait."""
+        waiting = self.backlog.qsize() + (self.running is not None)
+        if waiting >= self.limit:
+            return StreamEnd(
+                f"the server falls behind the stream: {waiting} imitations wait "
+                "(stream_max_identifications); the stream is closed, retry later",
+                TRY_AGAIN_LATER,
+            )
+        assert pending.t_end is not None
+        start, stop = self._frame(pending.t_start), self._frame(pending.t_end) + 1
+        offset = (start - pending.start) * self.segmenter.dt  # its frames' first, in the stream
+        ended = _EndedSegment(on_stream_clock(finite(stack), offset), stop, decided, received)
+        self.backlog.put_nowait(ended)
+        self.timing.imitations_waiting_max = max(self.timing.imitations_waiting_max, waiting + 1)
+        return None
+
+    def finish(self) -> None:
+        """No more segments: :meth:`run` returns once the queued ones are imitated and sent."""
+        self.backlog.put_nowait(None)
+
+    def cancel(self) -> None:
+        if self.running is not None:
+            self.running.cancel()
+
+    def _submit(self, segment: _EndedSegment) -> ConcurrentFuture[Any]:
+        assert self.key is not None  # a segment ends after the first frame
+        pool: Executor = self.websocket.app.state.stream_pool
+        arguments = (self.key, self.q, self.frames, segment.stack, segment.stop)
+        try:
+            if isinstance(pool, ProcessPoolExecutor):
+                return pool.submit(imitate_segment, *arguments)
+            return pool.submit(imitate_segment, *arguments, self.built)
+        except BrokenExecutor:
+            _renew_pool(self.websocket, pool)
+            raise
+
+    async def _imitate(self, segment: _EndedSegment) -> list[dict[str, Any]]:
+        """The messages of one segment's imitation (an ``error`` event if it cannot run; none
+        if its frames were covered already)."""
+        if segment.stop <= self.frames:
+            return []
+        pool = self.websocket.app.state.stream_pool
+        self.running = self._submit(segment)
+        try:
+            rows, q, seconds = await asyncio.wrap_future(self.running)
+        except SotseqError as exc:  # the stack cannot run on the imitator: the next covers it
+            return [{"type": "error", "detail": one_line(f"imitation on {self.robot.name}: {exc}")}]
+        except BrokenExecutor:
+            _renew_pool(self.websocket, pool)
+            raise
+        finally:
+            self.running = None
+        self.timing.imitation.add(seconds)
+        start, self.q, self.frames = self.frames, q, segment.stop
+        delay = segment.decided - (segment.stop - 1)
+        self.timing.decision_delay.add(delay * self.segmenter.dt)
+        return [
+            {
+                "type": "imitation",
+                "robot": self.robot.name,
+                "start": start + first,
+                "t_start": self.segmenter.t0 + (start + first) * self.segmenter.dt,
+                "q": rows[first : first + IMITATION_MESSAGE_FRAMES].tolist(),
+                "decision_delay_frames": delay,
+            }
+            for first in range(0, len(rows), IMITATION_MESSAGE_FRAMES)
+        ]
+
+    async def run(self, on_failure: Any) -> None:
+        while (segment := await self.backlog.get()) is not None:
+            try:
+                messages = await self._imitate(segment)
+            except Exception:  # a defect, not the client's: say so, log it, end the stream
+                self.failure = _defect("imitating")
+                on_failure(self.failure)
+                return
+            for message in messages:
+                if message["type"] == "imitation":
+                    message["latency_ms"] = (time.perf_counter() - segment.received) * 1e3
+                try:
+                    async with self.sending:
+                        await _send(self.websocket, message)
+                except (WebSocketDisconnect, OSError):  # the client went away
+                    on_failure(None)
+                    return
+            if messages and messages[-1]["type"] == "imitation":
+                self.timing.imitation_latency.add(time.perf_counter() - segment.received)
+
+
 class _Sender:
     """Sends a stream's answers in order: each decided event once its identification is done
     (completed in decision order), each error event in its place. The frame path only
-    :meth:`queue` s; identifications run on ``pool``, at most ``limit`` waiting."""
+    :meth:`queue` s; identifications run on ``pool``, at most ``limit`` waiting. Each ended
+    segment, identified, goes to the ``imitator`` if the stream imitates."""
 
     def __init__(
         self,
@@ -419,9 +685,12 @@ class _Sender:
         pool: Executor,
         limit: int,
         timing: StreamTiming,
+        sending: asyncio.Lock,
+        imitator: _Imitator | None = None,
     ) -> None:
         self.websocket, self.segmenter, self.pool = websocket, segmenter, pool
         self.limit, self.timing = limit, timing
+        self.sending, self.imitator = sending, imitator
         self.outbox: asyncio.Queue[_Outgoing | None] = asyncio.Queue()
         self.waiting: set[ConcurrentFuture[Any]] = set()  # identifications not yet sent
         self.failure: StreamEnd | None = None  # a defect of ours: the stream must close
@@ -435,16 +704,8 @@ class _Sender:
                 return self.pool.submit(_identify_in_process, self.key, pending)
             return self.pool.submit(_identify_timed, self.segmenter.identifier, pending)
         except BrokenExecutor:
-            self._renew_pool()
+            _renew_pool(self.websocket, self.pool)
             raise
-
-    def _renew_pool(self) -> None:
-        """A pool process died (killed, out of memory): a new pool for the next streams."""
-        state = self.websocket.app.state
-        if state.stream_pool is self.pool:
-            logger.error("the stream pool broke; starting a new one")
-            state.stream_pool = stream_pool(state.settings)
-            state.stream_pool.submit(int)
 
     def queue_events(self, pending: list[PendingEvent], received: float) -> StreamEnd | None:
         """Queue decided events, their identifications submitted to the pool; why the stream
@@ -462,7 +723,8 @@ class _Sender:
                 identification = self.submit(event)
                 self.waiting.add(identification)
                 self.timing.waiting_max = max(self.timing.waiting_max, len(self.waiting))
-            self.outbox.put_nowait(_Outgoing(received, event, identification))
+            decided = self.segmenter.n - 1
+            self.outbox.put_nowait(_Outgoing(received, decided, event, identification))
         return None
 
     def queue_document(self, document: dict[str, Any], received: float) -> None:
@@ -484,15 +746,18 @@ class _Sender:
                 try:
                     document = await self._complete(outgoing)
                 except Exception:  # a defect, not the client's: say so, log it, end the stream
-                    stream_id = uuid.uuid4().hex
-                    logger.exception("stream %s failed", stream_id)
-                    detail = f"internal error; the stream is closed (quote stream id {stream_id})"
-                    self.failure = StreamEnd(detail, INTERNAL_ERROR)
+                    self.failure = _defect("identifying")
                     on_failure(self.failure)
+                    return
+                overflow = self._imitate(outgoing, document)
+                if overflow is not None:
+                    self.failure = overflow
+                    on_failure(overflow)
                     return
             assert document is not None
             try:
-                await _send(self.websocket, document)
+                async with self.sending:
+                    await _send(self.websocket, document)
             except (WebSocketDisconnect, OSError):  # the client went away
                 on_failure(None)
                 return
@@ -510,34 +775,49 @@ class _Sender:
                 self.segmenter.skip(pending)
                 return {"type": "error", "detail": one_line(str(exc))}
             except BrokenExecutor:
-                self._renew_pool()
+                _renew_pool(self.websocket, self.pool)
                 raise
             finally:
                 self.waiting.discard(identification)
             self.timing.identification.add(seconds)
         return self.segmenter.complete(pending, identified).to_json()
 
+    def _imitate(self, outgoing: _Outgoing, document: dict[str, Any]) -> StreamEnd | None:
+        """An ended segment's stack to the imitator, if the stream imitates (before its event
+        is sent: the imitation starts at once)."""
+        pending = outgoing.pending
+        if self.imitator is None or pending is None or pending.type != "segment_ended":
+            return None
+        if "stack" not in document:  # its identification failed: the next segment covers it
+            return None
+        return self.imitator.queue(pending, document["stack"], outgoing.decided, outgoing.received)
+
 
 async def _serve_stream(
-    websocket: WebSocket, segmenter: StreamSegmenter, settings: ServiceSettings
+    websocket: WebSocket,
+    segmenter: StreamSegmenter,
+    settings: ServiceSettings,
+    imitator_robot: RobotModel | None = None,
 ) -> None:
     """Receive frames until ``end`` or disconnect; answer with the events they decide, in
-    order, each once identified (:class:`_Sender`).
+    order, each once identified (:class:`_Sender`), and with ``imitator_robot``, the ended
+    segments' imitations (:class:`_Imitator`).
 
     A malformed message is an ``error`` event and the stream goes on; a defect of ours closes
     it with a stream id in the log. See the module doc for what else ends a stream.
     """
     reader = _Reader(websocket, settings, segmenter.dt)
-    timing = StreamTiming()
-    sender = _Sender(
-        websocket,
-        segmenter,
-        websocket.app.state.stream_pool,
-        settings.stream_max_identifications,
-        timing,
-    )
+    timing = StreamTiming(imitating=imitator_robot is not None)
+    lock = asyncio.Lock()  # one message at a time: events and imitations share the socket
+    limit = settings.stream_max_identifications
+    imitator = None
+    if imitator_robot is not None:
+        imitator = _Imitator(websocket, segmenter, imitator_robot, limit, timing, lock)
+    pool = websocket.app.state.stream_pool
+    sender = _Sender(websocket, segmenter, pool, limit, timing, lock, imitator)
     reading = asyncio.create_task(reader.run())
     sending = asyncio.create_task(sender.run(reader.stop))
+    imitating = asyncio.create_task(imitator.run(reader.stop)) if imitator else None
     try:
         while (next_message := await reader.next()) is not None:
             received, read_at = next_message
@@ -552,6 +832,11 @@ async def _serve_stream(
                     await sending
                     if sender.failure is not None:
                         break
+                    if imitator is not None and imitating is not None:
+                        imitator.finish()
+                        await imitating
+                        if imitator.failure is not None:
+                            break
                     await _send(
                         websocket, {"type": "closed", "frames": segmenter.n, **timing.summary()}
                     )
@@ -561,6 +846,8 @@ async def _serve_stream(
                 began = time.perf_counter()
                 pending = segmenter.push_pending(t, q)
                 timing.processing.add(time.perf_counter() - began)
+                if imitator is not None and imitator.key is None and segmenter.n == 1:
+                    imitator.start(segmenter.rows[-1])  # the first configuration
                 overflow = sender.queue_events(pending, read_at)
                 timing.frame.add(time.perf_counter() - read_at)
                 if overflow is not None:
@@ -576,9 +863,14 @@ async def _serve_stream(
                 break
         reason = reader.closing.result() if reader.closing.done() else None
         sending.cancel()
+        if imitating is not None:
+            imitating.cancel()
         if reason is not None:
             await _close_with_error(websocket, reason.detail, reason.code)
     finally:
         reading.cancel()
         sending.cancel()
         sender.cancel()
+        if imitator is not None and imitating is not None:
+            imitating.cancel()
+            imitator.cancel()

@@ -14,7 +14,7 @@ from typing import Any
 
 import pytest
 import websockets
-from conftest import serving
+from conftest import serving, stream_opening
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from test_hostile_requests import deep, nested_object
@@ -115,18 +115,6 @@ def test_malformed_messages_are_error_events_on_a_live_stream(service):
     assert frames == 2
 
 
-async def _opening(url: str, query: str) -> tuple[list[dict[str, Any]], int | None]:
-    """The events of a stream opened with ``query`` until the server closes it, and its code."""
-    answers = []
-    async with websockets.connect(f"{url}/v1/stream{query}") as ws:
-        try:
-            async for text in ws:
-                answers.append(json.loads(text))
-        except websockets.ConnectionClosedError:
-            pass
-        return answers, ws.close_code
-
-
 @pytest.mark.parametrize(
     ("query", "fragment"),
     [
@@ -146,7 +134,7 @@ async def _opening(url: str, query: str) -> tuple[list[dict[str, Any]], int | No
     ],
 )
 def test_a_stream_that_cannot_start_says_why(service, query, fragment):
-    answers, code = asyncio.run(_opening(_ws(service[0]), query))
+    answers, code = asyncio.run(stream_opening(_ws(service[0]), query))
     assert answers and answers[0]["type"] == "error", answers
     assert fragment in answers[0]["detail"], answers[0]
     assert "\n" not in answers[0]["detail"]
@@ -197,7 +185,7 @@ def test_streams_beyond_the_limit_are_refused(limited):
 
 
 def test_an_idle_stream_is_closed_with_a_reason(limited):
-    answers, code = asyncio.run(asyncio.wait_for(_opening(limited, ""), TIMEOUT))
+    answers, code = asyncio.run(asyncio.wait_for(stream_opening(limited, ""), TIMEOUT))
     assert [a["type"] for a in answers] == ["ready", "error"]
     assert "stream_idle_timeout" in answers[1]["detail"] and code == 1008
 
