@@ -571,7 +571,14 @@ def test_an_unexpected_error_is_a_logged_json_500_with_the_request_id(caplog, tm
 
 # -- raw-byte fuzzing --------------------------------------------------------------------------
 
-FUZZED_PATHS = ["/v1/identify", "/v1/segment", "/v1/bvh", "/v1/actions", "/v1/robots"]
+FUZZED_PATHS = [
+    "/v1/identify",
+    "/v1/segment",
+    "/v1/bvh",
+    "/v1/actions",
+    "/v1/imitate",
+    "/v1/robots",
+]
 CONTENT_TYPES = st.one_of(
     st.none(),
     st.sampled_from(
