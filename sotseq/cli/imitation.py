@@ -60,14 +60,14 @@ def _cmd_imitate(args: argparse.Namespace) -> int:
     mapping = TargetMapping(frame=args.frame, scale=args.scale)
     robot = load_robot(args.on)
     if Path(args.motion).suffix.lower() == ".bvh":
-        if args.stack is not None:
-            raise SotseqError("--stack applies to robot motions, not to a .bvh recording")
+        if args.stack is not None or args.plot is not None:
+            raise SotseqError("--stack and --plot apply to robot motions, not to a .bvh recording")
         source = read_action_input(args.motion)
         actions = recognise_actions(source.trajectories)
         result = imitate_actions(source.trajectories, actions, robot)
         motion, report = result.motion, action_imitation_report(result)
         _print_actions(report)
-        figure = None
+        figure = None  # --plot refused above
     else:
         teacher = read_motion(args.motion, robot=args.robot, bag=bag_options(args))
         stack = (
@@ -83,9 +83,7 @@ def _cmd_imitate(args: argparse.Namespace) -> int:
     print_written(args.output)
     if args.report:
         write_json(args.report, report)
-    if args.plot:
-        if figure is None:
-            raise SotseqError("--plot draws robot-to-robot imitations; see the report instead")
+    if args.plot and figure is not None:
         plot_imitation(figure, args.plot)
         print_written(args.plot)
     return 0

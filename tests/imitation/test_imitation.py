@@ -383,3 +383,11 @@ def test_human_punches_are_punches_on_the_robot(robot):
         expected = labels[clip]["punches"]
         assert punches.get("left_hand", 0) == expected["left"], clip
         assert punches.get("right_hand", 0) == expected["right"], clip
+
+
+def test_cli_imitate_refuses_a_plot_of_a_recording_before_reading_it(tmp_path):
+    out = tmp_path / "talos.npz"
+    done = _sotseq("imitate", str(tmp_path / "clip.bvh"), "--on", "talos", "-o", str(out),
+                   "--plot", str(tmp_path / "fig.png"))  # fmt: skip
+    assert done.returncode == 2 and "--plot" in done.stderr
+    assert not out.exists() and not (tmp_path / "fig.png").exists()
