@@ -27,6 +27,12 @@ mkdir -p "$out"
 # the shipped sequence model (boxing-talos) segments and labels the long motion
 "$venv/bin/sotseq" segment "$out/boxing.npz" -o "$out/boxing.segments.json" \
     --plot "$out/boxing.timeline.png"
+# imitation: the scale motion's recognised stack, and the boxing segments, run on G1
+"$venv/bin/sotseq" imitate "$out/scale.npz" --on g1 -o "$out/scale.g1.npz" \
+    --report "$out/scale.g1.imitation.json" --plot "$out/scale.g1.imitation.png"
+"$venv/bin/sotseq" imitate "$out/boxing.npz" --on g1 --stack "$out/boxing.segments.json" \
+    -o "$out/boxing.g1.npz" --report "$out/boxing.g1.imitation.json"
+"$venv/bin/sotseq" view "$out/boxing.npz" "$out/boxing.g1.npz" --gif "$out/boxing.g1.gif"
 # real human motion capture, when the workplace's clips are here (CC BY-NC: not shipped)
 mocap="${SOTSEQ_MOCAP:-../shared/data/mocap}"  # beside the checkout
 if [ -d "$mocap" ]; then

@@ -151,6 +151,8 @@ def _print_motion(report: dict[str, Any]) -> None:
             f"balance: {kept} (least margin {balance['min_margin'] * 100:.1f} cm)",
             highlight=False,
         )
+    for item in report.get("clipped", []):
+        console.print(f"clipped: {item['task']}: {item['how']}", highlight=False)
     for item in report["not_imitated"]:
         what = item.get("task") or item.get("movement")
         console.print(f"not imitated: {what}: {item['reason']}", highlight=False)

@@ -244,15 +244,16 @@ def imitation_report(imitation: Imitation) -> dict[str, Any]:
     dt = imitation.motion.dt
     segments: list[dict[str, Any]] = []
     not_imitated: list[dict[str, Any]] = []
+    clipped: list[dict[str, Any]] = []
     for index, segment in enumerate(imitation.segments):
         tasks = [_task_entry(imitation, segment, t) for t in segment.tasks]
         for name, reason in segment.skipped.items():
             not_imitated.append({"segment": index, "task": name, "reason": reason})
-        for task in tasks:
-            if task["clipped"] > 0:
-                not_imitated.append(
-                    {"segment": index, "task": task["name"], "reason": task["mapping"]}
-                )
+        clipped.extend(
+            {"segment": index, "task": t["name"], "by": t["clipped"], "how": t["mapping"]}
+            for t in tasks
+            if t["clipped"] > 0
+        )
         segments.append(
             {
                 "t_start": segment.start * dt,
@@ -291,5 +292,6 @@ def imitation_report(imitation: Imitation) -> dict[str, Any]:
         "balance": balance_report(
             libraries[1], imitation.motion, (libraries[0], imitation.teacher)
         ),
+        "clipped": clipped,
         "not_imitated": not_imitated,
     }

@@ -212,6 +212,7 @@ def test_balance_first_a_foot_waits_for_the_com():
     delays = {t["name"]: t["delay"] for s in report["segments"] for t in s["tasks"]}
     assert delays["feet_distance"] > 0.0
     assert report["balance"]["kept"]
+    assert [c["task"] for c in report["clipped"]] == ["com_xy"]  # G1's soles are narrower
     assert all(t["reached"] or t["clipped"] > 0 for s in report["segments"] for t in s["tasks"])
 
 
