@@ -12,9 +12,10 @@ imitator stands elsewhere and is not the same size, so each target is re-express
   arm lengths (shoulder–elbow plus elbow–hand, ``scale="limb"``), of statures
   (``scale="stature"``), or not at all (``scale="none"``).
 - **every other point** (CoM, gaze point, a foot, a relative position) is expressed from G and
-  scaled by the stature ratio unless ``scale="none"``. A stature is the height of the gaze frame
-  (the eyes) above the soles at the reference posture; without a gaze frame, the CoM height
-  over 0.55.
+  scaled by the stature ratio unless ``scale="none"``. A stature is the CoM's height above the
+  soles at the robot's stance over :data:`COM_STATURE` (a standing humanoid's CoM is at 55 %
+  of its height): measured the same way on every body, where a head frame is not (G1's head
+  link sits at its pelvis).
 - **orientations** keep their change from the reference posture, in G: a target rotation
   vector s* (R* = R₀ exp₃(s*), :mod:`sotseq.tasks.frame_orientation_task`) becomes
   R₀ᵢᵀ Rz R₀ₜ s*, Rz the yaw between the two ground frames.
@@ -46,7 +47,7 @@ SCALES = ("limb", "stature", "none")
 REACH_FRACTION = 0.9  # of an arm's length: a straighter arm is at its singularity
 BALANCE_MARGIN = 0.02  # [m] kept between a CoM target and the support polygon's edges
 FEET = ("left_foot", "right_foot")
-COM_STATURE = 0.55  # CoM height over stature of a standing humanoid, where no gaze frame is
+COM_STATURE = 0.55  # CoM height over stature of a standing humanoid
 
 
 @dataclass(frozen=True)
@@ -138,13 +139,9 @@ def measure_body(library: CandidateLibrary, q: np.ndarray) -> Body:
     """The body measures of ``library.robot`` at configuration ``q``."""
     robot, model = library.robot, library.robot.model
     reference = KinematicState(robot).update(robot.reference_posture)
-    rest_ground = _ground(library, reference)
-    if "gaze" in library:
-        head = library["gaze"].placement(reference).translation  # type: ignore[attr-defined]
-        stature = float(rest_ground.local(head)[2])
-    else:
-        com = pin.centerOfMass(model, reference.data, robot.reference_posture)
-        stature = float(rest_ground.local(com)[2]) / COM_STATURE
+    standing = KinematicState(robot).update(robot.stance)
+    com = pin.centerOfMass(model, standing.data, robot.stance)
+    stature = float(_ground(library, standing).local(com)[2]) / COM_STATURE
     arm_lengths = {}
     for hand, joints in library.arms.items():
         shoulder = _joint_position(reference.data, model, joints["shoulder"])

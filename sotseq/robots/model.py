@@ -102,7 +102,9 @@ ROBOT_SPECS: dict[str, RobotSpec] = {
         RobotSpec(
             name="g1",
             urdf="g1_description/urdf/g1_29dof_rev_1_0.urdf",
-            extra_frames=(ExtraFrame("gaze", "head_link", (0.08, 0.0, 0.0)),),
+            # head_link's origin is the pelvis's in this URDF (its mesh is offset up): the
+            # eyes are 0.43 m above it, below the head camera (d435_link, 0.47 m)
+            extra_frames=(ExtraFrame("gaze", "head_link", (0.06, 0.0, 0.43)),),
             default_contacts=("left_foot", "right_foot"),
             description="Unitree G1, 29 DoF",
             sole=(-0.05, 0.12, -0.03, 0.03),  # the URDF's four contact spheres
