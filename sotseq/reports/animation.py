@@ -2,7 +2,8 @@
 
 Each panel draws one motion: a segment from every joint's world placement to its parent's
 (pinocchio ``forwardKinematics``, ``data.oMi``), and from the hand and foot frames to their
-joints; hands and feet are marked, the ground is the plane z = 0. The panels share one clock
+joints; hands and feet are marked, the ground is the plane under the feet on the first frame
+(z = 0 is G1's pelvis, not its floor). The panels share one clock
 from 0 to the longest duration: a shorter motion holds its last frame. They share one scale
 too (each centred on its own motion, fixed over time), so robots of different sizes look it.
 
@@ -183,7 +184,10 @@ class _Panel:
         self.figure = figure
         everything = figure.points.reshape(-1, 3)
         centre = 0.5 * (everything.min(axis=0) + everything.max(axis=0))
-        bottom = min(0.0, float(everything[:, 2].min())) - MARGIN
+        # the ground under the feet on the first frame (a robot's world z = 0 may be its pelvis)
+        feet = figure.points[0, list(figure.feet)].reshape(-1, 3)
+        floor = float(feet[:, 2].min()) if len(feet) else min(0.0, float(everything[:, 2].min()))
+        bottom = min(floor, float(everything[:, 2].min())) - MARGIN
         ax.set_xlim(centre[0] - half, centre[0] + half)
         ax.set_ylim(centre[1] - half, centre[1] + half)
         ax.set_zlim(bottom, bottom + 2 * half)
@@ -195,7 +199,8 @@ class _Panel:
             np.linspace(centre[0] - half, centre[0] + half, 2),
             np.linspace(centre[1] - half, centre[1] + half, 2),
         )
-        ax.plot_surface(ground_x, ground_y, np.zeros_like(ground_x), color="0.6", alpha=0.25)
+        ground_z = np.full_like(ground_x, floor)
+        ax.plot_surface(ground_x, ground_y, ground_z, color="0.6", alpha=0.25)
         self.bones = Line3DCollection(figure.lines(0), colors=colour, linewidths=2.0)
         ax.add_collection3d(self.bones)
         self.hands = cast(Line3D, ax.plot([], [], [], "o", color="tab:red", markersize=6)[0])
