@@ -40,7 +40,12 @@ from sotseq.motion import Motion, make_motion
 from sotseq.robots.candidates import CandidateLibrary, load_candidates
 from sotseq.robots.model import RobotModel, load_robot
 from sotseq.simulation.controller import StackEntry
-from sotseq.simulation.generators import MinimumJerkController, Phase, StrokesEntry
+from sotseq.simulation.generators import (
+    GeneratedSimulation,
+    MinimumJerkController,
+    Phase,
+    StrokesEntry,
+)
 from sotseq.tasks import KinematicState
 
 IMITATED_LABELS = ("punch", "reach", "lower", "gesture")
@@ -137,11 +142,74 @@ def _hand_strokes(
         own = []
         for k in [*frames, movement.stop - 1]:
             target, clipped = hand_map.point(k)
-            t0 = max((k - step) * dt, strokes[-1].t0 if strokes else 0.0)
+            t0 = max((k - step) * dt, strokes[-1].t0)  # starts in time order
             own.append(Stroke(t0, 2 * step * dt, target, clipped))
             strokes.append(own[-1])
         per_movement.append(tuple(own))
     return strokes, per_movement
+
+
+def _movements_by_hand(
+    actions: ActionReport, trajectories: PointTrajectories, body: Body, robot: str
+) -> tuple[dict[str, list[Movement]], list[dict[str, Any]]]:
+    """The movements to imitate, per hand, and those reported instead (with why)."""
+    by_hand: dict[str, list[Movement]] = {}
+    skipped: list[dict[str, Any]] = []
+    for movement in actions.movements:
+        hand = movement.effector
+        if movement.label not in IMITATED_LABELS:
+            if movement.label not in ("arm swing", "step"):  # walking: reported once, below
+                skipped.append({"movement": _describe(movement), "reason": "not a hand action"})
+            continue
+        if hand not in body.library or hand not in body.arm_lengths:
+            skipped.append({"movement": _describe(movement), "reason": f"{robot} has no {hand}"})
+            continue
+        if hand not in trajectories.arms:
+            raise ImitationError(f"the recording names no shoulder and elbow for {hand}")
+        by_hand.setdefault(hand, []).append(movement)
+    skipped.extend(
+        {
+            "movement": f"walking {start:.2f}–{stop:.2f} s",
+            "reason": "walking is reported, not imitated: the robot's feet stay as contacts",
+        }
+        for start, stop in actions.locomotion
+    )
+    return by_hand, skipped
+
+
+def _run_strokes(
+    library: CandidateLibrary,
+    hand_strokes: dict[str, list[Stroke]],
+    n_frames: int,
+    dt: float,
+    scale: float,
+) -> tuple[MinimumJerkController, GeneratedSimulation]:
+    """The robot through the hands' strokes ``scale`` times slower, from its stance: feet and
+    CoM held, the hands, then the trunk upright and the posture (module doc)."""
+    robot = library.robot
+    state = KinematicState(robot).update(robot.stance)
+    held = [
+        StackEntry(library[n], CONSTRAINT_GAIN, library[n].feature(state), held=True)
+        for n in (*FEET, *HELD)
+    ]
+    hands = [
+        StrokesEntry(
+            library[hand],
+            np.array([s.target for s in strokes]),
+            scale * np.array([s.t0 for s in strokes]),
+            scale * np.array([s.duration for s in strokes]),
+        )
+        for hand, strokes in hand_strokes.items()
+    ]
+    below = [
+        StackEntry(library[n], POSTURE_GAIN, library[n].feature(state))
+        for n in (UPRIGHT, "posture")
+        if n in library
+    ]
+    controller = MinimumJerkController(robot, threshold=SINGULAR, velocity_limits=True)
+    phase = Phase(0.0, (*held, *hands, *below), "actions")
+    duration = round(scale * (n_frames - 1)) * dt
+    return controller, controller.simulate([phase], duration, dt, q0=robot.stance)
 
 
 def imitate_actions(
@@ -167,32 +235,9 @@ def imitate_actions(
             f"imitating actions on {imitator.name!r} needs the candidates {', '.join(needed)}"
         )
     body = measure_body(library, imitator.stance)
-    dt = trajectories.dt
-    n_frames = len(trajectories.times)
+    dt, n_frames = trajectories.dt, len(trajectories.times)
+    by_hand, skipped = _movements_by_hand(actions, trajectories, body, imitator.name)
     imitated: list[ImitatedMovement] = []
-    skipped: list[dict[str, Any]] = []
-    by_hand: dict[str, list[Movement]] = {}
-    for movement in actions.movements:
-        hand = movement.effector
-        if movement.label not in IMITATED_LABELS:
-            if movement.label not in ("arm swing", "step"):  # walking: reported once, below
-                skipped.append({"movement": _describe(movement), "reason": "not a hand action"})
-            continue
-        if hand not in library or hand not in body.arm_lengths:
-            skipped.append(
-                {"movement": _describe(movement), "reason": f"{imitator.name} has no {hand}"}
-            )
-            continue
-        if hand not in trajectories.arms:
-            raise ImitationError(f"the recording names no shoulder and elbow for {hand}")
-        by_hand.setdefault(hand, []).append(movement)
-    for start, stop in actions.locomotion:
-        skipped.append(
-            {
-                "movement": f"walking {start:.2f}–{stop:.2f} s",
-                "reason": "walking is reported, not imitated: the robot's feet stay as contacts",
-            }
-        )
     hand_strokes: dict[str, list[Stroke]] = {}
     for hand, movements in by_hand.items():
         strokes, per_movement = _hand_strokes(movements, _HandMap(trajectories, body, hand), dt)
@@ -201,39 +246,13 @@ def imitate_actions(
             ImitatedMovement(m, s) for m, s in zip(movements, per_movement, strict=True)
         )
     imitated.sort(key=lambda m: (m.movement.t_start, m.movement.effector))
-    state = KinematicState(imitator).update(imitator.stance)
-    held: list[Any] = [
-        StackEntry(library[n], CONSTRAINT_GAIN, library[n].feature(state), held=True)
-        for n in (*FEET, *HELD)
-    ]
-    below = [
-        StackEntry(library[n], POSTURE_GAIN, library[n].feature(state))
-        for n in (UPRIGHT, "posture")
-        if n in library
-    ]
-
-    def run(scale: float) -> tuple[MinimumJerkController, Any]:
-        hands = [
-            StrokesEntry(
-                library[hand],
-                np.array([s.target for s in strokes]),
-                scale * np.array([s.t0 for s in strokes]),
-                scale * np.array([s.duration for s in strokes]),
-            )
-            for hand, strokes in hand_strokes.items()
-        ]
-        controller = MinimumJerkController(imitator, threshold=SINGULAR, velocity_limits=True)
-        phase = Phase(0.0, (*held, *hands, *below), "actions")
-        duration = round(scale * (n_frames - 1)) * dt
-        return controller, controller.simulate([phase], duration, dt, q0=imitator.stance)
-
-    controller, simulation = run(1.0)
-    asked = float(np.percentile(controller.speeds, SPEED_PERCENTILE))
-    scale = min(asked, MAX_SLOWDOWN) if time_scale is None else time_scale
-    if scale > 1.0:  # slower, so that the robot's joints keep up within their limits
-        controller, simulation = run(scale)
-    else:
-        scale = 1.0
+    scale = 1.0 if time_scale is None else max(time_scale, 1.0)
+    controller, simulation = _run_strokes(library, hand_strokes, n_frames, dt, scale)
+    if time_scale is None:  # slower where the robot's joints asked for more than their limits
+        asked = float(np.percentile(controller.speeds, SPEED_PERCENTILE))
+        if asked > 1.0:
+            scale = min(asked, MAX_SLOWDOWN)
+            controller, simulation = _run_strokes(library, hand_strokes, n_frames, dt, scale)
     motion = make_motion(
         imitator,
         simulation.motion.q,

@@ -40,6 +40,7 @@ import pinocchio as pin
 
 from sotseq.errors import ImitationError
 from sotseq.robots.candidates import CandidateLibrary
+from sotseq.robots.model import RobotModel
 from sotseq.tasks import KinematicState, Task
 
 FRAMES = ("shoulder", "root")
@@ -164,21 +165,32 @@ def measure_body(library: CandidateLibrary, q: np.ndarray) -> Body:
     )
 
 
+def _sole_rectangle(robot: RobotModel) -> np.ndarray | None:
+    """The corners ``(4, 3)`` [m] of a sole's contact rectangle in its frame (None: unknown)."""
+    if robot.sole is None:
+        return None
+    back, front, right, left = robot.sole
+    return np.array([[x, y, 0.0] for x in (back, front) for y in (right, left)])
+
+
+def _placed(rectangle: np.ndarray, placement: pin.SE3) -> np.ndarray:
+    """The rectangle's corners in the world ``(4, 3)`` with its sole frame at ``placement``."""
+    return placement.translation + rectangle @ np.asarray(placement.rotation).T
+
+
 def _sole_corners(
     library: CandidateLibrary, state: KinematicState, ground: Ground
 ) -> dict[str, np.ndarray]:
-    sole = library.robot.sole
-    if sole is None:
+    rectangle = _sole_rectangle(library.robot)
+    if rectangle is None:
         return {}
-    back, front, right, left = sole
-    corners = np.array([[x, y, 0.0] for x in (back, front) for y in (right, left)])
-    soles = {}
-    for foot in FEET:
-        if foot in library:
-            placement = library[foot].placement(state)  # type: ignore[attr-defined]
-            world = placement.translation + corners @ np.asarray(placement.rotation).T
-            soles[foot] = np.array([ground.local(p)[:2] for p in world])
-    return soles
+    return {
+        foot: np.array(
+            [ground.local(p)[:2] for p in _placed(rectangle, library[foot].placement(state))]  # type: ignore[attr-defined]
+        )
+        for foot in FEET
+        if foot in library
+    }
 
 
 GROUND_TOLERANCE = 0.005  # [m] a sole this close to its starting height still bears weight
@@ -190,10 +202,9 @@ def balance_margins(library: CandidateLibrary, q: np.ndarray) -> np.ndarray | No
     within :data:`GROUND_TOLERANCE` of their height at ``q[0]`` (a lifted foot bears nothing).
     None when the robot's sole geometry or feet are unknown."""
     robot = library.robot
-    if robot.sole is None or not all(f in library for f in FEET):
+    rectangle = _sole_rectangle(robot)
+    if rectangle is None or not all(f in library for f in FEET):
         return None
-    back, front, right, left = robot.sole
-    corners = np.array([[x, y, 0.0] for x in (back, front) for y in (right, left)])
     state = KinematicState(robot)
     feet = [library[f] for f in FEET]
     margins = np.empty(len(q))
@@ -204,7 +215,7 @@ def balance_margins(library: CandidateLibrary, q: np.ndarray) -> np.ndarray | No
         if not heights:
             heights = [float(p.translation[2]) for p in placements]
         support = [
-            (p.translation + corners @ np.asarray(p.rotation).T)[:, :2]
+            _placed(rectangle, p)[:, :2]
             for p, height in zip(placements, heights, strict=True)
             if abs(float(p.translation[2]) - height) <= GROUND_TOLERANCE
         ]

@@ -38,8 +38,9 @@ from typing import Any
 
 import numpy as np
 
-from sotseq.errors import ControllerError, ImitationError, MotionError, UnknownTaskError
-from sotseq.identification.identify import identify_stack
+from sotseq.errors import ControllerError, ImitationError, MotionError
+from sotseq.identification.context import moving_span, prepare_identification
+from sotseq.identification.identify import identify_stack, identify_window
 from sotseq.identification.stack import Stack
 from sotseq.imitation.bodies import FEET, BodyMap, MappedTarget, TargetMapping, measure_body
 from sotseq.imitation.plan import (
@@ -247,16 +248,14 @@ class _Imitator:
         )
 
     def _lifted_foot(self, task: ImitatedTask) -> str | None:
-        """The foot candidate whose sole ``task`` moves, if any."""
+        """The foot candidate whose sole ``task`` moves (a relative position moves its other
+        frame; a frame task its frame), if any."""
+        if task.name in FEET:
+            return task.name
         candidate = self.library[task.name]
         moved = getattr(candidate, "other_frame", None) or getattr(candidate, "frame", None)
-        for foot in FEET:
-            if foot in self.library and task.name != foot:
-                if getattr(self.library[foot], "frame", None) == moved:
-                    return foot
-            elif task.name == foot:
-                return foot
-        return None
+        feet = [f for f in FEET if f in self.library]
+        return next((f for f in feet if getattr(self.library[f], "frame", None) == moved), None)
 
     def _balance_delays(
         self, tasks: list[ImitatedTask], constraints: tuple[str, ...]
@@ -492,15 +491,17 @@ def recognise(
         raise ImitationError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
     if mode == "stack":
         return identify_stack(motion, candidates)
+    context = prepare_identification(motion, candidates)  # one sweep for both answers
     try:
-        segmentation = segment_motion(motion, candidates)
+        segmentation = segment_motion(motion, candidates, context=context)
     except MotionError:  # shorter than one segment
         if mode == "segments":
             raise
-        return identify_stack(motion, candidates)
-    if mode == "segments" or len(segmentation.segments) > 1:
+        segmentation = None
+    if segmentation is not None and (mode == "segments" or len(segmentation.segments) > 1):
         return segmentation
-    return identify_stack(motion, candidates)
+    start, stop = moving_span(context.velocity, context.settings)  # as identify_stack does
+    return identify_window(context, start, stop, contacts=motion.contacts)
 
 
 def imitate(
@@ -535,10 +536,7 @@ def imitate(
     teacher_robot = load_robot(teacher.robot)
     teacher_library = teacher_candidates or load_candidates(teacher_robot)
     library = candidates or load_candidates(imitator)
-    try:
-        _check_candidates(plan, teacher_library, library)
-    except UnknownTaskError as exc:  # pragma: no cover - _check_candidates tests membership
-        raise ImitationError(str(exc)) from exc
+    _check_candidates(plan, teacher_library, library)
     mapping = mapping or TargetMapping()
     body_map = BodyMap(
         measure_body(teacher_library, teacher.q[0]),

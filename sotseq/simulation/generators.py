@@ -732,7 +732,20 @@ class MinimumJerkController(_PhasedController):
         super().__init__(robot, substeps)
         self.threshold = threshold
         self.velocity_limits = velocity_limits
-        self.speeds: list[float] = []  # max q̇ / limit asked for at each solve (velocity_limits)
+        # max q̇ / limit asked for at each solve of the last simulation (velocity_limits)
+        self.speeds: list[float] = []
+
+    def simulate(
+        self,
+        phases: list[Phase],
+        duration: float,
+        dt: float,
+        q0: np.ndarray | None = None,
+        contacts: tuple[str, ...] = (),
+    ) -> GeneratedSimulation:
+        """As :meth:`_PhasedController.simulate`; :attr:`speeds` restart with it."""
+        self.speeds = []
+        return super().simulate(phases, duration, dt, q0, contacts)
 
     def velocity(
         self,
@@ -778,7 +791,9 @@ class MinimumJerkController(_PhasedController):
                 break
             free[hit] = 0.0
             limited = True
-        speed = float(np.max(np.abs(qdot) / self.limits.velocity)) if self.velocity_limits else 0.0
+        if not self.velocity_limits:
+            return qdot, limited, False
+        speed = float(np.max(np.abs(qdot) / self.limits.velocity))
         self.speeds.append(speed)
         if speed > 1.0:
             qdot = qdot / speed
