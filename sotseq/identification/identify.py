@@ -28,6 +28,7 @@ among those of :mod:`sotseq.identification.task_models`.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 
 import numpy as np
@@ -59,6 +60,7 @@ def identify_window(
     stop: int | None = None,
     contacts: Sequence[str] = (),
     constraints: Sequence[str] = (),
+    stack_continues: bool = False,
 ) -> Stack:
     """Identify the stack of tasks on frames ``[start, stop)`` of a prepared context.
 
@@ -79,15 +81,27 @@ def identify_window(
             context swept only its moving span).
         contacts: candidate names known to be held contacts (put in the projector first).
         constraints: other candidate names to hold; held features are detected as well.
+        stack_continues: the window's stack goes on after ``stop`` (a window cut short inside
+            one segment, as an online decision's first 0.2 s): its last frames blend in no
+            other stack's and are fitted too (:class:`~sotseq.identification.window._Window`).
     """
+    identify = functools.partial(
+        _identify_with,
+        context,
+        start=start,
+        stop=stop,
+        contacts=contacts,
+        constraints=constraints,
+        stack_continues=stack_continues,
+    )
     if context.settings.model != AUTO_MODEL:
-        return _identify_with(context, context.settings.model, start, stop, contacts, constraints)
-    first = _identify_with(context, "exponential", start, stop, contacts, constraints)
+        return identify(context.settings.model)
+    first = identify("exponential")
     if first.unexplained <= EXPLAINED_ENOUGH and _fit_share(first) >= 0.9:
         return first
     stacks = [first]
     for model in ("minimum-jerk", "second-order"):
-        stacks.append(_identify_with(context, model, start, stop, contacts, constraints))
+        stacks.append(identify(model))
     explaining = [
         stack
         for stack in stacks
@@ -117,11 +131,12 @@ def _identify_with(
     stop: int | None,
     contacts: Sequence[str],
     constraints: Sequence[str],
+    stack_continues: bool = False,
 ) -> Stack:
     """:func:`identify_window` with one task model: the constraints' projector, the selection
     loop, the stack."""
     stop = _checked_window(context, start, stop, contacts, constraints)
-    window = _Window(context, start, stop, model)
+    window = _Window(context, start, stop, model, stack_continues)
     held, projector = _constraints(window, contacts, constraints)
     selection = _start_selection(window, [c.name for c in held], projector)
     _select_tasks(selection)
@@ -191,8 +206,8 @@ def _recognised_stack(selection: _Selection, held: list[HeldConstraint]) -> Stac
         unexplained=unexplained,
         confidence=float(np.clip(1.0 - unexplained, 0.0, 1.0) * weakest),
         noise_std=context.velocity.noise_std,
-        t_start=float(window.times[0]),
-        t_end=float(window.times[-1]),
+        t_start=window.t_start,
+        t_end=window.t_end,
         projected_norms=np.array(selection.norms),
         times=window.times,
         projection_times=window.coarse_times,

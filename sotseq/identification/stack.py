@@ -120,7 +120,9 @@ class Stack:
         t_start, t_end: the window [s].
         projected_norms: ``(len(tasks) + 2, T')`` ‖P q̇‖(t) before any projection, after the
             constraints and after each selection (paper Figs. 3 and 7), at ``projection_times``.
-        times: ``(T,)`` [s] of the window's frames.
+        times: ``(T,)`` [s] of the frames the fits used: the window's, less those whose
+            smoothing blends in a neighbouring window
+            (:class:`~sotseq.identification.window._Window`).
         projection_times: ``(T',)`` [s], the frames the projections run on.
         near_misses: candidates whose motion stayed but whose task model did not fit, the
             best-fitting first (why the selection stopped short).

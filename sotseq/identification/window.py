@@ -50,22 +50,48 @@ class _Window:
     """One window ``[start, stop)`` of a context: its arrays and its candidates' fits.
 
     Projections run on every k-th frame (k = filter window / 5 with ``settings.decimate``, the
-    filtered velocity has nothing faster), fits on every frame.
+    filtered velocity has nothing faster), fits on every frame. Both leave out the frames
+    whose smoothing reaches across an edge of the window inside the motion: half a filter
+    window after a start > 0 and before a stop short of the motion's end (unless
+    ``stack_continues``: the same stack goes on after it). Cut out of a longer
+    motion at a stack switch, the smoothed trajectory there blends the two stacks (a
+    strict-priority stack's velocity jumps at the switch and the filter rounds the corner):
+    fitted over them, the exponential misfit what is exact on the other frames (``boxing``:
+    residuals of 5e-4 m instead of 1e-6 m, and the second-order model, whose start velocity
+    absorbs the corner, was taken for most segments), and a still segment showed the next
+    one's start as motion it could not explain.
 
     Attributes:
-        frames: the window's frames; ``coarse``: every k-th of them.
+        frames: the window's frames but the blended ones (see above); ``coarse``: every
+            k-th of them.
+        t_start, t_end: [s] the whole window's first and last frames.
         dt: [s] between coarse frames.
         qdot: ``(T', nv)`` estimated velocity; ``noise``: ``(draws, T', nv)`` filtered
             synthetic velocity noise [rad/s], on the coarse frames.
-        times: ``(T,)`` [s]; ``coarse_times``: ``(T',)`` [s].
+        times: ``(T,)`` [s] of ``frames``; ``coarse_times``: ``(T',)`` [s].
         model: the task model the fits use (gaze always uses its image-plane model).
     """
 
-    def __init__(self, context: IdentificationContext, start: int, stop: int, model: str) -> None:
+    def __init__(
+        self,
+        context: IdentificationContext,
+        start: int,
+        stop: int,
+        model: str,
+        stack_continues: bool = False,
+    ) -> None:
         self.context = context
-        self.frames = slice(start, stop)
+        blend = context.velocity.window // 2  # frames a smoothed sample reaches either side
+        inner = (
+            start + (blend if start > 0 else 0),
+            stop - (blend if stop < context.motion.n_frames and not stack_continues else 0),
+        )
+        self.frames = slice(*inner)
         stride = max(1, context.velocity.window // 5) if context.settings.decimate else 1
-        self.coarse = slice(start, stop, stride)
+        self.coarse = slice(*inner, stride)
+        first = context.sweep.first
+        self.t_start = float(context.sweep.times[start - first])
+        self.t_end = float(context.sweep.times[stop - 1 - first])
         self.rows = context.sweep.rows(self.frames)  # the same frames in the sweep's arrays
         self.coarse_rows = context.sweep.rows(self.coarse)
         self.dt = context.dt * stride

@@ -296,7 +296,9 @@ def online_decisions(
         stop = min(stop, following)
         if stop - start < 2 * context.velocity.window:
             continue
-        stack = identify_window(context, start, stop, contacts=motion.contacts)
+        stack = identify_window(
+            context, start, stop, contacts=motion.contacts, stack_continues=stop < following
+        )
         features.append(segment_features(context, stack, start, stop, model.effectors))
         posterior = model.filter(np.array(features))[-1]
         k = int(np.argmax(posterior))

@@ -85,6 +85,27 @@ def test_segments_carry_stacks_and_body_frame_features(boxing) -> None:
     json.dumps(document)
 
 
+def test_noiseless_segments_fit_the_exponential_of_their_own_stack() -> None:
+    """Each segment of a strict-priority motion is fitted on its own frames, not on those its
+    velocity filter blends with a neighbouring segment's: the exponential fits it exactly
+    (the second-order model used to win by absorbing the blended corner), targets and gains
+    are the generator's, and a still segment is explained by no task."""
+    motion = generate("boxing", seed=0).motion
+    segmentation = segment_motion(motion)
+    assert len(segmentation.segments) == len(motion.truth["segments"])
+    for segment, truth in zip(segmentation.segments, motion.truth["segments"], strict=True):
+        stack, expected = segment.stack, {t["name"]: t for t in truth["tasks"]}
+        assert stack.explained and stack.confidence > 0.95, (truth["label"], stack.confidence)
+        assert abs(stack.t_start - truth["t_start"]) <= 2 * motion.dt
+        for task in stack.tasks:
+            assert task.model == "exponential", (truth["label"], task.name, task.model)
+            assert task.residual_rms < 1e-5, (truth["label"], task.name, task.residual_rms)
+            target = np.array(expected[task.name]["target"])
+            assert np.linalg.norm(task.target - target) < 1e-4, (truth["label"], task.name)
+            assert task.gain == pytest.approx(expected[task.name]["gain"], rel=0.01)
+    assert segmentation.segments[0].stack.names == []  # the guard it starts in: still
+
+
 def test_too_short_motion_is_an_error(talos) -> None:
     motion = generate("boxing", seed=0).motion
     short = make_motion(talos, motion.q[:40], dt=motion.dt)
