@@ -189,8 +189,12 @@ def _print_stack(stack: Stack) -> None:
             highlight=False,
         )
     held = ", ".join(f"{c.name} ({c.reason})" for c in stack.constraints) or "none"
+    limited = "".join(
+        f", {name} (at a limit on {share:.0%} of the frames)"
+        for name, share in stack.limited_joints.items()
+    )
     console.print(
-        f"constraints: {held}\nremaining motion after each selection: "
+        f"constraints: {held}{limited}\nremaining motion after each selection: "
         + " → ".join(f"{r:.3g}" for r in stack.remaining_ratio)
         + f"\nunexplained {stack.unexplained:.1%}, confidence {stack.confidence:.2f}, "
         f"noise σ {stack.noise_std:.2g} rad",

@@ -32,6 +32,7 @@ import functools
 from collections.abc import Sequence
 
 import numpy as np
+from scipy.ndimage import maximum_filter1d
 
 from sotseq.errors import MotionError, SotseqError
 from sotseq.identification.context import (
@@ -40,6 +41,7 @@ from sotseq.identification.context import (
     IdentificationSettings,
     prepare_identification,
 )
+from sotseq.identification.limits import joints_at_limits, limit_rows, limited_joint_names
 from sotseq.identification.projector import _constraint_projector, _projector_update
 from sotseq.identification.selection import _select_tasks, _Selection, _start_selection
 from sotseq.identification.stack import HeldConstraint, Stack
@@ -137,10 +139,10 @@ def _identify_with(
     loop, the stack."""
     stop = _checked_window(context, start, stop, contacts, constraints)
     window = _Window(context, start, stop, model, stack_continues)
-    held, projector = _constraints(window, contacts, constraints)
+    held, limited, projector = _constraints(window, contacts, constraints)
     selection = _start_selection(window, [c.name for c in held], projector)
     _select_tasks(selection)
-    return _recognised_stack(selection, held)
+    return _recognised_stack(selection, held, limited)
 
 
 def _checked_window(
@@ -173,16 +175,42 @@ def _checked_window(
 
 def _constraints(
     window: _Window, contacts: Sequence[str], constraints: Sequence[str]
-) -> tuple[list[HeldConstraint], np.ndarray]:
-    """The contacts, given constraints and detected held features, and the projector
-    P_c ``(T', nv, nv)`` onto the null space of all of them."""
+) -> tuple[list[HeldConstraint], dict[str, float], np.ndarray]:
+    """The contacts, given constraints and detected held features; the joints held at a
+    limit, each with the share of the window's frames it sits there
+    (:mod:`sotseq.identification.limits`); and the projector P_c ``(T', nv, nv)`` onto the
+    null space of all of them (a joint's row only on the frames it sits at its limit)."""
     held = _held_constraints(window, contacts, constraints)
     n_frames, nv = window.qdot.shape
     jacobians = [window.jacobian(c.name) for c in held]
-    return held, _constraint_projector(jacobians, n_frames, nv, window.settings.rcond)
+    robot = window.context.robot
+    at = _limits_on_coarse_frames(window)
+    indices, rows = limit_rows(at)
+    if indices.size:
+        jacobians.append(rows)
+    names = limited_joint_names(robot, indices)
+    limited = {name: float(np.mean(at[:, i])) for name, i in zip(names, indices, strict=True)}
+    return held, limited, _constraint_projector(jacobians, n_frames, nv, window.settings.rcond)
 
 
-def _recognised_stack(selection: _Selection, held: list[HeldConstraint]) -> Stack:
+def _limits_on_coarse_frames(window: _Window) -> np.ndarray:
+    """``(T', nv)`` the joints at a limit on the window's coarse frames, each lock widened by
+    half a filter window either side: the smoothed velocity spreads a joint's stop over those
+    frames, where it is neither the limit's nor the tasks'."""
+    velocity = window.context.velocity
+    at = joints_at_limits(
+        window.context.robot, velocity.q[window.frames], velocity.qdot[window.frames]
+    )
+    blend = velocity.window // 2
+    if blend and at.any():
+        at = maximum_filter1d(at.astype(np.uint8), 2 * blend + 1, axis=0).astype(bool)
+    stride = window.coarse.step or 1
+    return at[::stride]
+
+
+def _recognised_stack(
+    selection: _Selection, held: list[HeldConstraint], limited: dict[str, float]
+) -> Stack:
     """The selection's outcome as a :class:`Stack`: each selected task with its full fit, and
 
         unexplained = S(P q̇) / S(P_c q̇) at the end,
@@ -202,6 +230,7 @@ def _recognised_stack(selection: _Selection, held: list[HeldConstraint]) -> Stac
         robot=context.robot.source,
         tasks=tuple(recognised),
         constraints=tuple(held),
+        limited_joints=limited,
         remaining_ratio=np.array(selection.ratios),
         unexplained=unexplained,
         confidence=float(np.clip(1.0 - unexplained, 0.0, 1.0) * weakest),
@@ -256,7 +285,7 @@ def projected_motion_norms(
     """
     context.library.check([*contacts, *tasks])
     window = _Window(context, *context.span, "exponential")
-    _, projector = _constraints(window, contacts, ())
+    _, _, projector = _constraints(window, contacts, ())
     norms = [np.linalg.norm((projector @ window.qdot[..., None])[..., 0], axis=1)]
     for name in tasks:
         jacobian = window.jacobian(name)

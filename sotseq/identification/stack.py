@@ -111,6 +111,9 @@ class Stack:
         robot: the robot.
         tasks: recognised tasks in selection order.
         constraints: contacts and held features used from the start.
+        limited_joints: joints held at a position or velocity limit on some of the window's
+            frames, held as constraints there (:mod:`sotseq.identification.limits`), with the
+            share of the frames.
         remaining_ratio: ``(len(tasks) + 1,)`` energy of P q̇ after the constraints and after
             each selection, over the energy after the constraints (paper Fig. 7).
         unexplained: significance of the motion left at the end, as a fraction of that before
@@ -143,6 +146,7 @@ class Stack:
     times: np.ndarray = field(repr=False)
     projection_times: np.ndarray = field(repr=False)
     near_misses: tuple[str, ...] = ()
+    limited_joints: dict[str, float] = field(default_factory=dict)
     velocity: VelocityEstimate | None = field(default=None, repr=False, compare=False)
     sweep: KinematicsSweep | None = field(default=None, repr=False, compare=False)
 
@@ -216,6 +220,7 @@ def stack_to_json(stack: Stack) -> dict[str, Any]:
             }
             for c in stack.constraints
         ],
+        "limited_joints": {name: float(share) for name, share in stack.limited_joints.items()},
         "remaining_ratio": [float(x) for x in stack.remaining_ratio],
         "unexplained": float(stack.unexplained),
         "confidence": float(stack.confidence),

@@ -54,12 +54,11 @@ from scipy.optimize import least_squares, lsq_linear
 
 from sotseq.errors import IdentificationError
 from sotseq.identification.context import IdentificationContext
+from sotseq.identification.limits import joints_at_limits
 from sotseq.tasks import FramePositionTask, Task
 from sotseq.threads import single_blas_thread
 
 REFERENCE = "posture"  # the candidate whose weight the others are relative to
-LIMIT_TOLERANCE = 1e-4  # [rad] a joint this close to a position limit sits at it
-VELOCITY_LIMIT_SHARE = 0.999  # a joint this close to its velocity limit sits at it
 STAND_OUT = 3.0  # a task's term must exceed this many times the residual the fit leaves
 TARGET_EVALUATIONS = 60  # residual evaluations refining the body-convention targets
 # (velocity, frame-task error): a continuous-time IK seen through the filtered derivative,
@@ -436,22 +435,10 @@ def _null_spaces(
 
 
 def _at_limits(context: IdentificationContext, frames: np.ndarray) -> np.ndarray:
-    """``(T, nv)`` 1 where a joint sits at a position or velocity limit (root: never)."""
-    robot = context.robot
-    model = robot.model
-    q = context.velocity.q[frames]
-    qdot = context.velocity.qdot[frames]
-    locked = np.zeros((frames.size, robot.nv))
-    for joint in model.joints[1:]:
-        if joint.nq != 1 or joint.nv != 1 or joint.idx_v < robot.root_nv:
-            continue
-        iq, iv = joint.idx_q, joint.idx_v
-        at_position = (q[:, iq] <= model.lowerPositionLimit[iq] + LIMIT_TOLERANCE) | (
-            q[:, iq] >= model.upperPositionLimit[iq] - LIMIT_TOLERANCE
-        )
-        at_velocity = np.abs(qdot[:, iv]) >= VELOCITY_LIMIT_SHARE * model.velocityLimit[iv]
-        locked[:, iv] = at_position | at_velocity
-    return locked
+    """``(T, nv)`` 1 where a joint sits at a position or velocity limit (root: never;
+    :func:`~sotseq.identification.limits.joints_at_limits`)."""
+    q, qdot = context.velocity.q[frames], context.velocity.qdot[frames]
+    return joints_at_limits(context.robot, q, qdot).astype(float)
 
 
 def _regressors(
