@@ -9,8 +9,10 @@ imitated), so that its stacks are known too.
 
 Figures per row:
 
-- ``reached``: share of the tasks the teacher itself brought within 2 cm (1 cm-scale tasks:
-  its error at the segment's end) that the imitator reached within 2 cm or reported clipped;
+- ``reached``: share of the tasks the teacher itself brought within 2 cm, measured on the
+  imitator's body (its error at the segment's end times the mapping's arm or stature ratio,
+  ``teacher_error_scaled``: a teacher 1.8 cm short, carried 1.5× larger, is 2.7 cm short on
+  the imitator), that the imitator reached within 2 cm or reported clipped;
 - ``rates``: share of the tasks whose convergence rate (ln 2 over the error's half time) is
   within 10 % of the teacher's, among those where both could be measured;
 - ``limit frames``: frames beyond a joint position limit, over all motions (the bar: 0);
@@ -124,7 +126,7 @@ def _case(pair: str, scenario: str, seed: int) -> dict[str, Any]:
     report = imitation_report(imitation)
     again = recognise(imitation.motion, "segments" if isinstance(source, Segmentation) else "stack")
     tasks = [t for s in report["segments"] for t in s["tasks"]]
-    shown = [t for t in tasks if t["teacher_error"] <= TEACHER_REACHED]
+    shown = [t for t in tasks if t["teacher_error_scaled"] <= TEACHER_REACHED]
     ratios = [t["rate_ratio"] for t in tasks if t["rate_ratio"] is not None]
     theirs, ours = _windows(source), _windows(again)
     sequence = [",".join(sorted(w[2])) for w in theirs]

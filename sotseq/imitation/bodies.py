@@ -269,11 +269,15 @@ class MappedTarget:
         target: s* on the imitator, in its candidate's coordinates.
         clipped: [m] how far the mapped target was moved into the workspace (0: not clipped).
         note: how it was mapped, or why it was clipped.
+        scale: the factor lengths about the target are carried by (the arm or stature ratio;
+            1 for orientations and postures): a teacher that stopped e short of its target
+            is imitated by an imitator that stops scale · e short.
     """
 
     target: np.ndarray
     clipped: float = 0.0
     note: str = ""
+    scale: float = 1.0
 
 
 class BodyMap:
@@ -294,6 +298,7 @@ class BodyMap:
         if self.mapping.frame == "root" or name not in imitator.arm_lengths:
             mapped = self._point(point)
             note = "from the ground frame, scaled by stature"
+            ratio = self.stature_ratio
         else:
             ratio = {
                 "limb": imitator.arm_lengths[name] / teacher.arm_lengths[name],
@@ -304,7 +309,7 @@ class BodyMap:
             mapped = imitator.ground.world(imitator.shoulders[name] + ratio * offset)
             note = f"from the shoulder, scaled by {ratio:.3f}"
         if name not in imitator.arm_lengths:
-            return MappedTarget(mapped, note=note)
+            return MappedTarget(mapped, note=note, scale=ratio)
         # the workspace: no farther from the shoulder, relative to the arm, than the teacher
         # reached (its trunk leans as well) or REACH_FRACTION of the arm
         shown = float(np.linalg.norm(teacher.ground.local(point) - teacher.shoulders[name]))
@@ -314,10 +319,11 @@ class BodyMap:
         offset = mapped - shoulder
         distance = float(np.linalg.norm(offset))
         if distance <= reach * (1 + 1e-9):
-            return MappedTarget(mapped, note=note)
+            return MappedTarget(mapped, note=note, scale=ratio)
         clipped = shoulder + offset * (reach / distance)
         return MappedTarget(
             clipped,
+            scale=ratio,
             clipped=distance - reach,
             note=f"{note}; {distance:.3f} m from the shoulder, clipped to {reach:.3f} m "
             f"({fraction:.0%} of the arm, as far as the teacher reached)",
@@ -331,12 +337,15 @@ class BodyMap:
     def _com(self, point: np.ndarray, contacts: tuple[str, ...]) -> MappedTarget:
         mapped = self._point(point)
         polygon = self.support(contacts)
+        scaled = MappedTarget(
+            mapped, note="from the ground frame, scaled by stature", scale=self.stature_ratio
+        )
         if len(polygon) < 3:
-            return MappedTarget(mapped, note="from the ground frame, scaled by stature")
+            return scaled
         local = self.imitator.ground.local(mapped)
         inside = float(polygon_distance(polygon, local[:2])[0])
         if inside >= BALANCE_MARGIN:
-            return MappedTarget(mapped, note="from the ground frame, scaled by stature")
+            return scaled
         centre = polygon.mean(axis=0)
         # bisect along the segment to the polygon's centre for the point BALANCE_MARGIN inside
         low, high = 0.0, 1.0
@@ -353,6 +362,7 @@ class BodyMap:
             self.imitator.ground.world(moved),
             clipped=float(np.linalg.norm(moved - local)),
             note=f"CoM clipped into the support polygon ({BALANCE_MARGIN * 100:.0f} cm margin)",
+            scale=self.stature_ratio,
         )
 
     def _orientation(
@@ -372,17 +382,23 @@ class BodyMap:
         if kind == "frame_position":
             if name in self.teacher.arm_lengths:
                 return self._hand(name, target)
-            return MappedTarget(self._point(target), note="from the ground frame, by stature")
+            return MappedTarget(
+                self._point(target),
+                note="from the ground frame, by stature",
+                scale=self.stature_ratio,
+            )
         if kind == "com":
             if getattr(imitator_task, "horizontal", False):
                 height = self.teacher.ground.origin[2] + 0.5 * self.teacher.stature
                 mapped = self._com(np.array([target[0], target[1], height]), contacts)
-                return MappedTarget(mapped.target[:2], mapped.clipped, mapped.note)
+                return MappedTarget(mapped.target[:2], mapped.clipped, mapped.note, mapped.scale)
             return self._com(target, contacts)
         if kind == "gaze":
             return MappedTarget(self._point(target), note="gaze point from the ground frame")
         if kind == "relative_position":  # an offset in a body frame: it only scales
-            return MappedTarget(target * self.stature_ratio, note="scaled by stature")
+            return MappedTarget(
+                target * self.stature_ratio, note="scaled by stature", scale=self.stature_ratio
+            )
         if kind == "frame_orientation":
             return MappedTarget(
                 self._orientation(teacher_task, imitator_task, target),
@@ -391,7 +407,11 @@ class BodyMap:
         if kind == "frame_pose":
             position = self._point(target[:3])
             rotation = self._orientation(teacher_task, imitator_task, target[3:])
-            return MappedTarget(np.concatenate([position, rotation]), note="pose from the ground")
+            return MappedTarget(
+                np.concatenate([position, rotation]),
+                note="pose from the ground",
+                scale=self.stature_ratio,
+            )
         if kind == "posture":
             return MappedTarget(
                 imitator_task.feature(

@@ -5,7 +5,10 @@ Per segment and task (:func:`imitation_report`):
 - ``error``: the task's error at the segment's last frame against its mapped target, in the
   task's units (``m`` for points, ``rad`` for orientations, postures and gazes: a gaze's
   image-plane error (c_y/c_x, c_z/c_x) as the angle arctan‖·‖); ``reached`` when it is within
-  :data:`POSITION_TOLERANCE` or :data:`ANGLE_TOLERANCE`;
+  :data:`POSITION_TOLERANCE` or :data:`ANGLE_TOLERANCE`; ``teacher_error`` the teacher's at
+  the same frame against its own target, and ``teacher_error_scaled`` that error carried to
+  the imitator's body (times the mapping's arm or stature ratio; angles as they are): what an
+  exact imitation of a teacher that had not converged leaves;
 - ``rate_teacher`` and ``rate_imitator`` [1/s]: ln 2 over the time the error takes to halve
   from the segment's start, on the teacher's motion (against its recognised target) and on the
   imitator's (against the mapped one): the same measure on both, whatever the family (an
@@ -130,6 +133,7 @@ def _task_entry(
         "unit": unit,
         "reached": bool(ours[-1] <= tolerance),
         "teacher_error": float(theirs[-1]),
+        "teacher_error_scaled": float(theirs[-1] * task.mapped.scale),
         "rate_teacher": rate_teacher,
         "rate_imitator": rate_imitator,
         "rate_ratio": ratio,

@@ -84,6 +84,12 @@ def test_hand_targets_scale_by_arm_length_from_the_shoulder():
     expected = imitator.ground.world(imitator.shoulders["right_hand"] + ratio * offset)
     np.testing.assert_allclose(mapped.target, expected, atol=1e-12)
     assert mapped.clipped == 0.0
+    # lengths about the target are carried by the same ratio; points by stature; angles not
+    assert mapped.scale == pytest.approx(ratio)
+    assert body_map.map("com", teacher.ground.world(np.array([0.0, 0.0, 0.9]))).scale == (
+        pytest.approx(imitator.stature / teacher.stature)
+    )
+    assert body_map.map("torso", np.zeros(3)).scale == 1.0
     # by stature, the same offset scales by the other ratio
     by_stature = BodyMap(teacher, imitator, TargetMapping(scale="stature"))
     stretched = by_stature.map("right_hand", target).target
@@ -171,6 +177,8 @@ def test_reach_on_g1_reaches_every_target_at_the_teachers_rate(on_g1):
     for task in tasks:
         assert task["reached"] and task["error"] < 0.02
         assert task["rate_ratio"] == pytest.approx(1.0, abs=0.1)
+        # G1's arm is shorter: the teacher's own residual, carried onto it, shrinks
+        assert 0 < task["teacher_error_scaled"] < task["teacher_error"]
     assert report["limits"]["position_violations"] == 0
     assert report["balance"]["checked"] and report["balance"]["kept"]
     json.dumps(report)  # plain JSON
