@@ -168,7 +168,13 @@ class SegmentIdentifier:
         motion = make_motion(self.robot, np.array(pending.frames), self.dt)
         settings = replace(self.settings, noise_std=pending.noise_std)
         context = prepare_identification(motion, self.library, settings)
-        stack = identify_window(context, pending.start, pending.stop, contacts=self.contacts)
+        stack = identify_window(
+            context,
+            pending.start,
+            pending.stop,
+            contacts=self.contacts,
+            stack_continues=pending.type == "label",  # a label's window is the segment's start
+        )
         features = segment_features(context, stack, pending.start, pending.stop, self.effectors)
         return IdentifiedSegment(stack, features)
 

@@ -88,3 +88,27 @@ def test_events_complete_in_decision_order_only(boxing):
         segmenter.identify(started)
     segmenter.skip(pending[0])  # an identification that failed: the next one can complete
     assert segmenter.completed == 1
+
+
+def test_a_label_is_fitted_up_to_its_last_frame_a_segment_short_of_the_next(boxing):
+    """A label's window is the start of a segment whose stack goes on: every frame of it is
+    fitted. An ended segment's last half filter window blends the next stack in: not fitted."""
+    segmenter = _segmenter(boxing)
+    pending = []
+    for k, q in enumerate(boxing.q):
+        pending += segmenter.push_pending(k * boxing.dt, q)
+    pending += segmenter.close_pending()
+    half = segmenter.half
+    checked = set()
+    for p in pending:
+        if not p.needs_identification or p.type in checked:
+            continue
+        times = segmenter.identify(p).stack.times
+        last = round(times[-1] / boxing.dt)
+        ends_motion = p.stop == len(p.frames)
+        if p.type == "label" or ends_motion:
+            assert last == p.stop - 1, (p.type, last, p.stop)
+        else:
+            assert last == p.stop - 1 - half, (p.type, last, p.stop, half)
+        checked.add(p.type)
+    assert checked == {"label", "segment_ended"}
