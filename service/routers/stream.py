@@ -49,6 +49,7 @@ at most ``max_segment`` seconds of frames), and the times are summarised over th
 from __future__ import annotations
 
 import asyncio
+import dataclasses
 import logging
 import multiprocessing
 import os
@@ -427,7 +428,11 @@ def _identify_in_process(
         library = load_candidates(robot)
         identifier = SegmentIdentifier(robot, library, settings, contacts, effectors, dt)
         _IDENTIFIERS[key] = identifier
-    return identifier.identify(pending), time.perf_counter() - began
+    identified = identifier.identify(pending)
+    # the events need the stack, not its kinematics sweep and velocity estimate: pickled back
+    # to the worker they were ~10 MB a segment and 15-25 ms of every event's latency
+    light = dataclasses.replace(identified.stack, sweep=None, velocity=None)
+    return dataclasses.replace(identified, stack=light), time.perf_counter() - began
 
 
 def start_pool_process(blas_threads: int, parent: int) -> None:
