@@ -9,7 +9,9 @@ Given q(t), :func:`identify_stack`
    is held when it stays still although the joints that move it move: the displacement it
    shows is a small fraction of the displacement its joints would give it without cancelling
    (a CoM kept in place while the legs compensate an arm; :mod:`sotseq.identification.window`).
-   Without these the projected motion never vanishes (:mod:`sotseq.identification.projector`);
+   So do the joints held at a limit, on the frames they sit there
+   (:mod:`sotseq.identification.limits`). Without these the projected motion never vanishes
+   (:mod:`sotseq.identification.projector`);
 3. loops (§III-A): among the candidates that still show motion in the current null space,
    selects the one whose feature trajectory the task model fits best, pushes it on the stack
    and projects its Jacobian out, P ← P − (JP)⁺(JP) (eq. 4, batched over time), until the
