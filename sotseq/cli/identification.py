@@ -150,6 +150,7 @@ def _cmd_identify(args: argparse.Namespace) -> int:
 
 
 MAX_REASONS_SHOWN = 3  # unidentifiable parameters printed per task (the JSON has them all)
+MAX_LIMITED_SHOWN = 4  # joints at a limit printed (Romeo's 24 locked fingers sit at theirs)
 
 
 def _print_stack(stack: Stack) -> None:
@@ -189,10 +190,12 @@ def _print_stack(stack: Stack) -> None:
             highlight=False,
         )
     held = ", ".join(f"{c.name} ({c.reason})" for c in stack.constraints) or "none"
+    shown = list(stack.limited_joints.items())[:MAX_LIMITED_SHOWN]
     limited = "".join(
-        f", {name} (at a limit on {share:.0%} of the frames)"
-        for name, share in stack.limited_joints.items()
+        f", {name} (at a limit on {share:.0%} of the frames)" for name, share in shown
     )
+    if len(stack.limited_joints) > len(shown):
+        limited += f", {len(stack.limited_joints) - len(shown)} more joints at a limit (the JSON)"
     console.print(
         f"constraints: {held}{limited}\nremaining motion after each selection: "
         + " → ".join(f"{r:.3g}" for r in stack.remaining_ratio)

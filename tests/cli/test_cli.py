@@ -214,3 +214,36 @@ def test_sequence_errors(tmp_path: Path, args: tuple[str, ...], message: str) ->
     )
     assert result.returncode == 2, result.stdout
     assert message in result.stderr and "Traceback" not in result.stderr
+
+
+def test_identify_prints_a_few_joints_at_a_limit_and_writes_them_all(tmp_path: Path) -> None:
+    """Romeo's 24 locked fingers sit at their limits: the CLI names a few, the JSON all."""
+    from sotseq.cli.identification import MAX_LIMITED_SHOWN
+    from sotseq.io.motion_files import write_motion
+    from sotseq.robots.candidates import load_candidates
+    from sotseq.robots.model import load_robot
+    from sotseq.simulation.controller import StackEntry, StackOfTasksController, StackPhase
+    from sotseq.tasks import KinematicState
+
+    romeo = load_robot("romeo")
+    library = load_candidates(romeo)
+    state = KinematicState(romeo).update(romeo.stance)
+    held = [
+        StackEntry(library[n], 50.0, library[n].feature(state), held=True)
+        for n in ("left_foot", "right_foot", "com")
+    ]
+    target = library["right_hand"].feature(state) + np.array([0.1, -0.05, 0.1])
+    phase = StackPhase(0.0, (*held, StackEntry(library["right_hand"], 3.0, target)), "reach")
+    motion = (
+        StackOfTasksController(romeo)
+        .simulate([phase], 2.0, 0.005, q0=romeo.stance, contacts=("left_foot", "right_foot"))
+        .motion
+    )
+    motion_path, stack_path = tmp_path / "romeo.npz", tmp_path / "s.json"
+    write_motion(motion, motion_path)
+    result = run("identify", str(motion_path), "-o", str(stack_path))
+    assert result.returncode == 0, result.stderr
+    limited = json.loads(stack_path.read_text())["limited_joints"]
+    assert len(limited) >= len(romeo.locked_joints) > MAX_LIMITED_SHOWN
+    hidden = len(limited) - MAX_LIMITED_SHOWN
+    assert f"{hidden} more joints at a limit (the JSON)" in " ".join(result.stdout.split())
