@@ -40,10 +40,10 @@ import numpy as np
 from sotseq.errors import SotseqError
 from sotseq.identification import Stack
 from sotseq.imitation import imitate, imitation_report, recognise
-from sotseq.imitation.plan import STACK_SCHEMA
+from sotseq.imitation.plan import truth_document
 from sotseq.motion import Motion
 from sotseq.reports.evaluation import edit_score
-from sotseq.sequences.segmentation import SEGMENTS_SCHEMA, Segmentation
+from sotseq.sequences.segmentation import Segmentation
 from sotseq.simulation.scenarios import generate
 from sotseq.threads import single_blas_thread
 
@@ -52,39 +52,12 @@ SCENARIOS = ("reach-task", "scale", "boxing")
 TEACHER_REACHED = 0.02  # [m or rad] a task the teacher itself brought this close
 
 
-def _truth_document(motion: Motion) -> dict[str, Any]:
-    """The generated motion's ground truth as a segments document (the stacks that made it)."""
-    assert motion.truth is not None
-    segments = []
-    for record in motion.truth["segments"]:
-        constraints = [
-            {"name": t["name"], "reason": "contact" if "foot" in t["name"] else "held"}
-            for t in record["tasks"]
-            if t.get("held")
-        ]
-        tasks = [
-            {"name": t["name"], "model": "exponential", "target": t["target"], "gain": t["gain"]}
-            for t in record["tasks"]
-            if not t.get("held")
-        ]
-        stack = {
-            "schema": STACK_SCHEMA,
-            "robot": motion.robot,
-            "t_start": record["t_start"],
-            "t_end": record["t_end"],
-            "constraints": constraints,
-            "tasks": tasks,
-        }
-        segments.append({"label": record.get("label"), "stack": stack})
-    return {"schema": SEGMENTS_SCHEMA, "robot": motion.robot, "segments": segments}
-
-
 def teacher_motion(robot: str, scenario: str, seed: int) -> Motion:
     """The scenario's motion on ``robot`` (Talos's own, or imitated from its truth)."""
     motion = generate(scenario, seed=seed).motion
     if robot == "talos":
         return motion
-    return imitate(_truth_document(motion), motion, robot).motion
+    return imitate(truth_document(motion), motion, robot).motion
 
 
 def _windows(source: Stack | Segmentation) -> list[tuple[float, float, frozenset[str]]]:

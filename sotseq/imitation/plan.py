@@ -14,8 +14,9 @@ from typing import Any
 
 import numpy as np
 
-from sotseq.errors import ImitationError
+from sotseq.errors import ImitationError, MotionError
 from sotseq.identification.stack import STACK_SCHEMA, Stack, stack_to_json
+from sotseq.motion import Motion
 from sotseq.sequences.segmentation import SEGMENTS_SCHEMA, Segmentation, segmentation_to_json
 
 CONTACT_REASONS = ("contact", "given")  # held where they are when the motion starts
@@ -193,3 +194,38 @@ def plan_from(source: Stack | Segmentation | dict[str, Any]) -> Plan:
             f"{SEGMENTS_SCHEMA}"
         )
     return Plan(robot=robot, segments=segments)
+
+
+def truth_document(motion: Motion) -> dict[str, Any]:
+    """A generated motion's ground truth (the stacks that made it) as a segments document:
+    what a perfect recogniser would hand to imitation (held tasks as constraints, contacts
+    for the feet; every other task exponential with its true target and gain).
+
+    Raises:
+        MotionError: the motion carries no generator's truth.
+    """
+    segments = (motion.truth or {}).get("segments")
+    if not isinstance(segments, list) or not segments:
+        raise MotionError("the motion carries no ground truth segments (not generated?)")
+    documents = []
+    for record in segments:
+        constraints = [
+            {"name": t["name"], "reason": "contact" if "foot" in t["name"] else "held"}
+            for t in record["tasks"]
+            if t.get("held")
+        ]
+        tasks = [
+            {"name": t["name"], "model": "exponential", "target": t["target"], "gain": t["gain"]}
+            for t in record["tasks"]
+            if not t.get("held")
+        ]
+        stack = {
+            "schema": STACK_SCHEMA,
+            "robot": motion.robot,
+            "t_start": record["t_start"],
+            "t_end": record["t_end"],
+            "constraints": constraints,
+            "tasks": tasks,
+        }
+        documents.append({"label": record.get("label"), "stack": stack})
+    return {"schema": SEGMENTS_SCHEMA, "robot": motion.robot, "segments": documents}
