@@ -22,10 +22,12 @@ LIMIT_TOLERANCE = 2e-3
 VELOCITY_LIMIT_SHARE = 0.999  # a joint this close to its velocity limit moves at it
 
 
-def joints_at_limits(robot: RobotModel, q: np.ndarray, qdot: np.ndarray) -> np.ndarray:
+def joints_at_limits(
+    robot: RobotModel, q: np.ndarray, qdot: np.ndarray | None = None
+) -> np.ndarray:
     """``(T, nv)`` bool: the velocity coordinates of one-dimensional joints that sit at a
-    position limit or move at their velocity limit, at configurations ``q`` ``(T, nq)`` with
-    velocities ``qdot`` ``(T, nv)``. The root and unbounded joints never do."""
+    position limit or (given velocities ``qdot`` ``(T, nv)``) move at their velocity limit, at
+    configurations ``q`` ``(T, nq)``. The root and unbounded joints never do."""
     model = robot.model
     at = np.zeros((len(q), robot.nv), dtype=bool)
     for joint in model.joints[1:]:
@@ -33,15 +35,21 @@ def joints_at_limits(robot: RobotModel, q: np.ndarray, qdot: np.ndarray) -> np.n
             continue
         iq, iv = joint.idx_q, joint.idx_v
         lower, upper = model.lowerPositionLimit[iq], model.upperPositionLimit[iq]
-        at_position = (q[:, iq] <= lower + LIMIT_TOLERANCE) | (q[:, iq] >= upper - LIMIT_TOLERANCE)
+        at[:, iv] = (q[:, iq] <= lower + LIMIT_TOLERANCE) | (q[:, iq] >= upper - LIMIT_TOLERANCE)
         limit = model.velocityLimit[iv]
-        at_velocity = (
-            np.abs(qdot[:, iv]) >= VELOCITY_LIMIT_SHARE * limit
-            if np.isfinite(limit) and limit > 0
-            else np.zeros(len(q), dtype=bool)
-        )
-        at[:, iv] = at_position | at_velocity
+        if qdot is not None and np.isfinite(limit) and limit > 0:
+            at[:, iv] |= np.abs(qdot[:, iv]) >= VELOCITY_LIMIT_SHARE * limit
     return at
+
+
+def position_limit_onsets(robot: RobotModel, q: np.ndarray) -> np.ndarray:
+    """The frames at which some joint comes to rest at a position limit ``(k,)``, sorted.
+
+    The controller stops the joint there and its tasks are solved by the others: the joint
+    speed changes with no change of stack. (Moving at a velocity limit and leaving a position
+    limit are not counted: both start with the new targets of a new stack.)"""
+    at = joints_at_limits(robot, q)
+    return np.flatnonzero((at[1:] & ~at[:-1]).any(axis=1)) + 1
 
 
 def limit_rows(at: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

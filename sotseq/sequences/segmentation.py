@@ -7,6 +7,12 @@ peaks of d‖q̇‖/dt (computed on the filtered velocity of the one kinematics 
 of the noise floor (synthetic noise of the estimated σ through the same filter) and of the
 motion's own scale, at least ``min_duration`` apart.
 
+A joint that comes to rest at a position limit also makes the speed jump, with no change of
+stack: the controller solves its tasks with the other joints, which can lurch far more than a
+switch moves them (G1's ankle rolls meeting their limits as its CoM shifts). Such a rise
+neither sets the motion's scale nor, within ``min_duration`` of a switch, wins over it; alone,
+it stays a boundary (the switch may be what drove the joint there).
+
 Each segment between boundaries is then identified (:func:`identify_window` on the same
 context), giving its stack with fitted targets and gains, and summarised by a feature vector for
 the sequence model: where each *effector* candidate (e.g. both hands) is sent — its fitted
@@ -23,6 +29,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from scipy.ndimage import maximum_filter1d
 from scipy.signal import find_peaks, savgol_filter
 
 from sotseq.errors import MotionError
@@ -34,6 +41,7 @@ from sotseq.identification import (
     prepare_identification,
     stack_to_json,
 )
+from sotseq.identification.limits import position_limit_onsets
 from sotseq.identification.velocity import POLYORDER
 from sotseq.motion import Motion
 from sotseq.robots.candidates import CandidateLibrary
@@ -134,7 +142,9 @@ def detect_boundaries(
     """Frame indices where a new stack instance starts (the speed-rise peaks; module doc).
 
     ``causal``: judge each peak against the largest rise seen *so far* instead of the whole
-    motion's (what an online tracker can know), and keep peaks in time order.
+    motion's (what an online tracker can know), and keep peaks in time order; a peak at a
+    joint's limit onset is then decided as any other (the switch that could follow it is
+    not known yet).
     """
     settings = settings or SegmentationSettings()
     edge = max(1, round(settings.min_duration / context.dt))
@@ -143,8 +153,12 @@ def detect_boundaries(
         return np.zeros(0, dtype=int)
     noise = settings.noise_factor * floor
     if not causal:
-        height = max(noise, settings.relative_height * float(np.max(rise)))
-        peaks, _ = find_peaks(rise, height=height, distance=edge)
+        onsets = _near_limit_onsets(context)
+        # the motion's scale, away from joints stopping at a limit: one can shake the others
+        # far more than a stack switch does, and must not hide the switches
+        scale = float(np.max(rise[~onsets], initial=0.0)) if not onsets.all() else np.max(rise)
+        peaks, _ = find_peaks(rise, height=max(noise, settings.relative_height * scale))
+        peaks = _kept_apart(rise, peaks, onsets[peaks], edge)
         return peaks[(peaks >= edge) & (peaks <= len(rise) - edge)]
     candidates, _ = find_peaks(rise, height=noise)
     running = np.maximum.accumulate(rise)
@@ -156,6 +170,38 @@ def detect_boundaries(
             continue  # already decided: an online tracker cannot take a boundary back
         kept.append(int(peak))
     return np.array(kept, dtype=int)
+
+
+def _near_limit_onsets(context: IdentificationContext) -> np.ndarray:
+    """``(T,)`` bool: the frames within half a filter window of a joint coming to rest at a
+    position limit. The joint speed changes there whether or not the stack does
+    (:func:`~sotseq.identification.limits.position_limit_onsets`)."""
+    onsets = position_limit_onsets(context.robot, context.velocity.q)
+    near = np.zeros(len(context.velocity.q), dtype=bool)
+    near[onsets] = True
+    reach = (context.velocity.window or 5) // 2 + 1
+    if onsets.size:
+        near = maximum_filter1d(near.astype(np.uint8), 2 * reach + 1).astype(bool)
+    return near
+
+
+def _kept_apart(
+    rise: np.ndarray, peaks: np.ndarray, at_onset: np.ndarray, distance: int
+) -> np.ndarray:
+    """Of ``peaks``, those kept at least ``distance`` frames apart: of two closer peaks the
+    weaker goes (as :func:`scipy.signal.find_peaks` does), except that a peak at a joint's
+    limit onset (``at_onset``, :func:`_near_limit_onsets`) gives way to one that is not. A joint
+    meeting its limit just before a stack switch must not hide the switch; a lone onset peak
+    is kept (a switch that drives a joint at once to its limit shows as one)."""
+    if peaks.size < 2:
+        return peaks
+    priority = rise[peaks].copy()
+    if at_onset.any():
+        priority[at_onset] -= float(np.max(priority) - np.min(priority)) + 1.0
+    sparse = np.full(len(rise), float(np.min(priority)) - 1.0)
+    sparse[peaks] = priority
+    kept, _ = find_peaks(sparse, distance=distance)
+    return kept
 
 
 def _root_frame(context: IdentificationContext, frame: int) -> tuple[np.ndarray, np.ndarray]:

@@ -6,7 +6,12 @@ import numpy as np
 import pytest
 
 from sotseq.identification import identify_stack, stack_to_json
-from sotseq.identification.limits import LIMIT_TOLERANCE, joints_at_limits, limit_rows
+from sotseq.identification.limits import (
+    LIMIT_TOLERANCE,
+    joints_at_limits,
+    limit_rows,
+    position_limit_onsets,
+)
 from sotseq.motion import Motion, make_motion
 from sotseq.robots.candidates import load_candidates
 from sotseq.simulation.controller import StackEntry, StackOfTasksController, StackPhase
@@ -55,6 +60,18 @@ def test_the_detection_against_hand_set_positions_and_velocities(talos) -> None:
     k = int(np.flatnonzero(indices == iv)[0])
     assert rows[:, k, iv].tolist() == [0.0, 1.0, 0.0, 1.0, 0.0]
     assert np.count_nonzero(rows[:, k]) == 2
+
+
+def test_onsets_are_the_frames_a_joint_comes_to_rest_at_a_position_limit(talos) -> None:
+    model = talos.model
+    q = np.tile(talos.reference_posture, (8, 1))
+    elbow = model.joints[model.getJointId("arm_right_4_joint")].idx_q
+    hip = model.joints[model.getJointId(LIMITED)].idx_q
+    q[3:6, elbow] = model.upperPositionLimit[elbow]  # at it on frames 3–5, then leaves it
+    q[6:, hip] = model.lowerPositionLimit[hip] + 0.5 * LIMIT_TOLERANCE  # from frame 6 on
+    assert position_limit_onsets(talos, q).tolist() == [3, 6]
+    assert position_limit_onsets(talos, q[3:]).tolist() == [3]  # already at it: no onset
+    assert position_limit_onsets(talos, q[:1]).size == 0
 
 
 def test_the_reach_really_meets_the_limit(limited_reach, talos) -> None:

@@ -10,6 +10,9 @@ import pytest
 
 from sotseq.errors import MotionError
 from sotseq.identification import prepare_identification
+from sotseq.identification.limits import position_limit_onsets
+from sotseq.imitation import imitate
+from sotseq.imitation.plan import truth_document
 from sotseq.motion import make_motion
 from sotseq.reports.evaluation import (
     boundary_f1,
@@ -66,6 +69,22 @@ def test_noiseless_boundaries_and_no_boundary_in_a_reach(boxing) -> None:
     np.testing.assert_allclose(found, true_boundaries(motion), atol=2 * motion.dt)
     reach = generate("reach-task", seed=0, noise=1e-3).motion
     assert len(detect_boundaries(prepare_identification(reach))) == 0
+
+
+@pytest.mark.parametrize("seed", [3, 6, 11])
+def test_a_joint_meeting_its_limit_does_not_hide_the_next_stack_switch(seed: int) -> None:
+    """G1 running Talos's ``scale`` stacks: its ankle rolls meet their limits as the CoM
+    shifts, and the other joints lurch (a speed rise larger than the stack switch's); the
+    switch, when the foot starts 0.1–0.17 s later, is the one boundary."""
+    talos = generate("scale", seed=seed).motion
+    g1 = imitate(truth_document(talos), talos, "g1").motion
+    context = prepare_identification(g1)
+    switch = g1.truth["segments"][1]["t_start"]
+    onsets = position_limit_onsets(context.robot, context.velocity.q) * g1.dt
+    assert np.any((onsets < switch - 0.09) & (onsets > switch - 0.3))  # the case in question
+    found = detect_boundaries(context) * g1.dt
+    assert len(found) == 1
+    assert abs(found[0] - switch) <= 0.03
 
 
 def test_segments_carry_stacks_and_body_frame_features(boxing) -> None:
