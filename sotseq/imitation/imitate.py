@@ -17,9 +17,10 @@ teacher's clock:
   simulation, a change of family restarts the other controller from the last configuration;
 - balance first: a task that lifts a foot (its frame is a foot's sole) beside a CoM task waits,
   the foot held, until the CoM task has covered 90 % of its way (ln 10 / λ; 3.9/ω for a
-  critically damped PD),
-  so that the CoM is over the other sole before this one leaves the ground. The teacher may
-  do both at once (a kinematic simulation does not fall); a robot would not;
+  critically damped PD), counted from when it set out: a CoM task going on from the segment
+  before with the same model and mapped target (within :data:`CONTINUED`) has already run
+  that long. So the CoM is over the other sole before this one leaves the ground. The teacher
+  may do both at once (a kinematic simulation does not fall); a robot would not;
 - before the first segment's window (a single stack's moving span starts later than the
   motion), the imitator holds its posture.
 
@@ -99,6 +100,8 @@ class ImitatedSegment:
         tasks: the tasks run.
         skipped: task name → why it was not run.
         delays: task name → [s] it waited after the segment's start (balance first).
+        running: task name → [s] it had run toward the same target before the segment's
+            start (a task going on from the segments before).
     """
 
     start: int
@@ -110,6 +113,7 @@ class ImitatedSegment:
     skipped: dict[str, str] = field(default_factory=dict)
     contacts: tuple[str, ...] = ()
     delays: dict[str, float] = field(default_factory=dict)
+    running: dict[str, float] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -208,8 +212,15 @@ class _Imitator:
         }
 
     def segment(
-        self, start: int, stop: int, planned: PlannedSegment | None, dt: float
+        self,
+        start: int,
+        stop: int,
+        planned: PlannedSegment | None,
+        dt: float,
+        previous: ImitatedSegment | None = None,
     ) -> ImitatedSegment:
+        """The segment as the imitator runs it; ``previous``, the one run just before, tells
+        which tasks go on toward the same target (see :meth:`_balance_delays`)."""
         if planned is None or not planned.explained:
             feet = tuple(c for c in FEET if c in self.library)
             why = {} if planned is None else {"*": "the recogniser did not explain it"}
@@ -235,6 +246,7 @@ class _Imitator:
             tasks.append(
                 ImitatedTask(task.name, task.model, task.target, mapped, task.gain, parameters)
             )
+        running = _running(tasks, previous, start, dt)
         return ImitatedSegment(
             start,
             stop,
@@ -244,7 +256,8 @@ class _Imitator:
             tuple(tasks),
             skipped,
             contacts,
-            self._balance_delays(tasks, constraints),
+            self._balance_delays(tasks, constraints, running),
+            running,
         )
 
     def _lifted_foot(self, task: ImitatedTask) -> str | None:
@@ -258,19 +271,24 @@ class _Imitator:
         return next((f for f in feet if getattr(self.library[f], "frame", None) == moved), None)
 
     def _balance_delays(
-        self, tasks: list[ImitatedTask], constraints: tuple[str, ...]
+        self, tasks: list[ImitatedTask], constraints: tuple[str, ...], running: dict[str, float]
     ) -> dict[str, float]:
-        """Task → delay [s] of the tasks that lift a foot while a CoM task moves the CoM."""
+        """Task → delay [s] of the tasks that lift a foot while a CoM task moves the CoM: the
+        time the CoM task still needs to cover 90 % of its way, ``running`` [s] being how long
+        each task has already run toward its target (in the segments before)."""
         times = [  # 90 % of the way: e^{-λt} = 0.1, or (1 + ωt) e^{-ωt} ≈ 0.1 at ωt = 3.9
-            PD_NINETY / np.sqrt(t.parameters["kp"])
-            if t.model == SECOND_ORDER
-            else np.log(10.0) / t.gain
+            (
+                PD_NINETY / np.sqrt(t.parameters["kp"])
+                if t.model == SECOND_ORDER
+                else np.log(10.0) / t.gain
+            )
+            - running.get(t.name, 0.0)
             for t in tasks
             if self.library[t.name].kind == "com"
             and t.model not in MINIMUM_JERK
             and (t.model == SECOND_ORDER or (t.gain is not None and t.gain > 0))
         ]
-        if not times:
+        if not times or max(times) <= 0:
             return {}
         delay = float(max(times))
         return {
@@ -348,9 +366,10 @@ class _Imitator:
         for segment in run:
             label, begin = segment.label or segment.family, (segment.start - first) * dt
             waiting = tuple(segment.delays)
-            if waiting:  # balance first: the foot waits (see the module doc)
+            wait = round(max(segment.delays.values(), default=0.0) / dt) * dt
+            if wait > 0:  # balance first: the foot waits (see the module doc)
                 phases.append(Phase(begin, build(segment, waiting), label))
-                begin += round(max(segment.delays.values()) / dt) * dt
+                begin += wait
                 if begin >= (segment.stop - first) * dt:
                     continue
             phases.append(Phase(begin, build(segment), label))
@@ -389,6 +408,32 @@ class _Imitator:
             truth.extend(records)
             ran.extend(run)
         return q, limited, truth, ran
+
+
+CONTINUED = 0.01  # [m or rad] a task whose mapped target moved less than this goes on
+
+
+def _running(
+    tasks: list[ImitatedTask], previous: ImitatedSegment | None, start: int, dt: float
+) -> dict[str, float]:
+    """Task name → how long [s] it has run toward its target before frame ``start``: the
+    tasks that go on from ``previous`` with the same model and (within :data:`CONTINUED`)
+    the same mapped target, counted from when they set out (after any wait of theirs)."""
+    if previous is None:
+        return {}
+    before = {t.name: t for t in previous.tasks}
+    running = {}
+    for task in tasks:
+        earlier = before.get(task.name)
+        if (
+            earlier is not None
+            and earlier.model == task.model
+            and earlier.mapped.target.shape == task.mapped.target.shape
+            and np.linalg.norm(earlier.mapped.target - task.mapped.target) <= CONTINUED
+        ):
+            ran = (start - previous.start) * dt - previous.delays.get(task.name, 0.0)
+            running[task.name] = previous.running.get(task.name, 0.0) + max(ran, 0.0)
+    return running
 
 
 PD_HALF = 1.678  # ωt at which a critically damped PD from rest has covered half its way
@@ -471,7 +516,7 @@ class LiveImitation:
         start = self.frames
         if stop <= start:
             return np.zeros((0, self.q.shape[0]))
-        segment = self._runner.segment(start, stop, plan.segments[0], self.dt)
+        segment = self._runner.segment(start, stop, plan.segments[0], self.dt, self.last)
         q, _, _ = self._runner.simulate([segment], self.q, self.dt, stop)
         self.q, self.frames = q[-1], stop  # frame stop: where the next segment starts
         self.last = segment
@@ -544,10 +589,10 @@ def imitate(
         mapping,
     )
     runner = _Imitator(imitator, library, body_map)
-    segments = [
-        runner.segment(start, stop, planned, teacher.dt)
-        for start, stop, planned in _schedule(plan, teacher.n_frames, teacher.dt)
-    ]
+    segments: list[ImitatedSegment] = []
+    for start, stop, planned in _schedule(plan, teacher.n_frames, teacher.dt):
+        previous = segments[-1] if segments else None
+        segments.append(runner.segment(start, stop, planned, teacher.dt, previous))
     q, limited, truth, segments = runner.run(segments, teacher.n_frames, teacher.dt)
     contacts = tuple(c for c in teacher.contacts if c in library)
     motion = make_motion(

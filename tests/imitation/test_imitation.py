@@ -3,6 +3,7 @@ the round trip through the project's own recognition."""
 
 from __future__ import annotations
 
+import copy
 import json
 import subprocess
 import sys
@@ -28,9 +29,12 @@ from sotseq.imitation.bodies import (
     polygon_distance,
     support_polygon,
 )
+from sotseq.imitation.plan import truth_document
+from sotseq.imitation.report import _rate
 from sotseq.io.motion_files import read_motion, write_motion
 from sotseq.robots.candidates import load_candidates
 from sotseq.robots.model import load_robot
+from sotseq.sequences.segmentation import SEGMENTS_SCHEMA
 from sotseq.simulation.generators import StrokesEntry, minimum_jerk
 from sotseq.simulation.scenarios import generate
 
@@ -222,6 +226,50 @@ def test_balance_first_a_foot_waits_for_the_com():
     assert report["balance"]["kept"]
     assert [c["task"] for c in report["clipped"]] == ["com_xy"]  # G1's soles are narrower
     assert all(t["reached"] or t["clipped"] > 0 for s in report["segments"] for t in s["tasks"])
+
+
+def _scale_in_two_segments(switch: float, com_shift: float = 0.0) -> tuple[dict, float, object]:
+    """Talos's ``scale`` stack (CoM over the left sole, the right foot apart) split at
+    ``switch`` [s]: the right foot in contact before, released to its task after; the CoM task
+    the same in both (its target moved by ``com_shift`` [m] in the second). The plan, the CoM
+    gain and the motion."""
+    motion = generate("scale", seed=3).motion
+    stack = truth_document(motion)["segments"][0]["stack"]
+    first, second = copy.deepcopy(stack), copy.deepcopy(stack)
+    first["t_end"] = second["t_start"] = switch
+    first["tasks"] = [t for t in stack["tasks"] if t["name"] != "feet_distance"]
+    first["constraints"].append({"name": "right_foot", "reason": "contact"})
+    com = next(t for t in second["tasks"] if t["name"] == "com_xy")
+    com["target"][1] += com_shift
+    segments = [{"label": None, "stack": first}, {"label": None, "stack": second}]
+    plan = {"schema": SEGMENTS_SCHEMA, "robot": "talos", "segments": segments}
+    return plan, com["gain"], motion
+
+
+@pytest.mark.parametrize("com_shift", [0.0, 0.02])
+def test_a_com_task_going_on_counts_the_time_it_has_run(com_shift):
+    switch = 0.5
+    plan, gain, motion = _scale_in_two_segments(switch, com_shift)
+    imitation = imitate(plan, motion, "talos")  # itself: the CoM target is not clipped
+    second = imitation.segments[-1]
+    ninety = np.log(10.0) / gain  # the CoM task's 90 % time
+    if com_shift == 0.0:  # it has run since 0: the foot waits only for the rest of its way
+        assert second.running["com_xy"] == pytest.approx(switch)
+        assert second.delays["feet_distance"] == pytest.approx(ninety - switch)
+    else:  # a new target: the CoM starts its way again
+        assert "com_xy" not in second.running
+        assert second.delays["feet_distance"] == pytest.approx(ninety)
+    assert imitation_report(imitation)["balance"]["kept"]
+
+
+def test_the_rate_is_counted_from_the_errors_fall_whatever_its_delay():
+    dt, gain = 0.005, 2.5
+    t = np.arange(0.0, 3.0, dt)
+    for delay in (0.0, 0.037, 0.4):
+        errors = 0.2 * np.exp(-gain * np.clip(t - delay, 0.0, None))
+        assert _rate(errors, dt, floor=0.01) == pytest.approx(gain, rel=2e-3)
+    assert _rate(np.full(50, 0.2), dt, floor=0.01) is None  # never falls
+    assert _rate(np.full(50, 0.001), dt, floor=0.01) is None  # nothing to converge
 
 
 # ----------------------------------------------------------------------------- bad input
