@@ -10,11 +10,12 @@ Per segment and task (:func:`imitation_report`):
   the imitator's body (times the mapping's arm or stature ratio; angles as they are): what an
   exact imitation of a teacher that had not converged leaves;
 - ``rate_teacher`` and ``rate_imitator`` [1/s]: ln 2 over the time the error takes to halve
-  from the segment's start, on the teacher's motion (against its recognised target) and on the
-  imitator's (against the mapped one): the same measure on both, whatever the family (an
-  exponential's λ; a PD's or a minimum-jerk profile's effective pace), the imitator's from the
-  task's onset where balance made it wait (``delay`` [s]). None when the error
-  starts below :data:`MOVE_FLOOR` (nothing to converge) or never halves in the segment.
+  once it has started to fall (from 99 % of its value at the segment's start, so that a task
+  starting late in its segment, as balance makes a foot wait, ``delay`` [s], keeps its rate),
+  on the teacher's motion (against its recognised target) and on the imitator's (against the
+  mapped one): the same measure on both, whatever the family (an exponential's λ; a PD's or a
+  minimum-jerk profile's effective pace). None when the error starts below
+  :data:`MOVE_FLOOR` (nothing to converge) or never halves in the segment.
 
 Over the motion: joint position limits (frames where a limit was active, and violations beyond
 it), velocity limits (frames where a joint's finite-difference speed exceeds the model's limit)
@@ -68,18 +69,34 @@ def _errors(task: Task, q: np.ndarray, target: np.ndarray, state: KinematicState
     return np.array([_error_norm(task, task.error(state.update(x), target)) for x in q])
 
 
-def _rate(errors: np.ndarray, dt: float, floor: float) -> float | None:
-    """ln 2 over the time the error takes to halve (interpolated), None if it cannot say."""
-    start = errors[0]
-    if not start >= floor:
-        return None
-    below = np.flatnonzero(errors <= start / 2)
+ONSET_SHARE = 0.99  # the error has started to fall once it is below this share of its start
+
+
+def _crossing(errors: np.ndarray, level: float) -> float | None:
+    """The first (fractional, interpolated) index at which ``errors`` falls to ``level``."""
+    below = np.flatnonzero(errors <= level)
     if len(below) == 0:
         return None
     k = int(below[0])
+    if k == 0:
+        return 0.0
     before, after = errors[k - 1], errors[k]
-    fraction = (before - start / 2) / (before - after) if before > after else 1.0
-    return float(np.log(2.0) / ((k - 1 + fraction) * dt))
+    return k - 1 + ((before - level) / (before - after) if before > after else 1.0)
+
+
+def _rate(errors: np.ndarray, dt: float, floor: float) -> float | None:
+    """ln 2 over the time the error takes to halve once it has started to fall (from
+    :data:`ONSET_SHARE` of its start to half that), None if it cannot say. Counting from the
+    fall, not from the first frame, makes a task that starts late in its segment (balance
+    first, on the teacher or on the imitator) keep its rate; an exponential's is exact."""
+    start = errors[0]
+    if not start >= floor:
+        return None
+    onset = _crossing(errors, ONSET_SHARE * start)
+    half = _crossing(errors, ONSET_SHARE * start / 2)
+    if onset is None or half is None or half <= onset:
+        return None
+    return float(np.log(2.0) / ((half - onset) * dt))
 
 
 def task_errors(
