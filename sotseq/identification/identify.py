@@ -16,7 +16,10 @@ Given q(t), :func:`identify_stack`
    selects the one whose feature trajectory the task model fits best, pushes it on the stack
    and projects its Jacobian out, P ← P − (JP)⁺(JP) (eq. 4, batched over time), until the
    remaining motion is insignificant — against the noise floor and against the motion before
-   any selection (:mod:`sotseq.identification.selection`);
+   any selection (:mod:`sotseq.identification.selection`). When the stack ends with a posture
+   regulariser, the regulariser is refitted without each task above it: a task whose removal
+   leaves its fit as good is the regulariser's side effect (pink's posture cost dragging the
+   other hand), left out and the selection run again, once (:func:`_needed`);
 4. reports each selected task's fitted parameters (target, gain) and the remaining-motion ratio
    after every selection, the curve of Fig. 7 (:mod:`sotseq.identification.stack`).
 
@@ -45,6 +48,7 @@ from sotseq.identification.context import (
 )
 from sotseq.identification.limits import joints_at_limits, limit_rows, limited_joint_names
 from sotseq.identification.projector import _constraint_projector, _projector_update
+from sotseq.identification.regulariser import _posture_regulariser
 from sotseq.identification.selection import _select_tasks, _Selection, _start_selection
 from sotseq.identification.stack import HeldConstraint, Stack
 from sotseq.identification.window import _held_constraints, _recognised, _Window
@@ -138,13 +142,22 @@ def _identify_with(
     stack_continues: bool = False,
 ) -> Stack:
     """:func:`identify_window` with one task model: the constraints' projector, the selection
-    loop, the stack."""
+    loop, the stack. A task the posture regulariser below it explains as well
+    (:func:`_needed` < 0.5: its side effect) is left out and the selection run again, once:
+    a stack still carrying such a task is kept, doubtful (its confidence says so)."""
     stop = _checked_window(context, start, stop, contacts, constraints)
-    window = _Window(context, start, stop, model, stack_continues)
-    held, limited, projector = _constraints(window, contacts, constraints)
-    selection = _start_selection(window, [c.name for c in held], projector)
-    _select_tasks(selection)
-    return _recognised_stack(selection, held, limited)
+    excluded: set[str] = set()
+    while True:
+        window = _Window(context, start, stop, model, stack_continues)  # its fits afresh
+        held, limited, projector = _constraints(window, contacts, constraints)
+        selection = _start_selection(window, [c.name for c in held], projector)
+        selection.taken |= excluded
+        _select_tasks(selection)
+        ratios = _regulariser_ratios(selection)
+        redundant = [name for name, ratio in ratios.items() if _needed(ratio) < 0.5]
+        if not redundant or excluded:  # one side effect at most: more says the model is wrong
+            return _recognised_stack(selection, held, limited, ratios)
+        excluded.add(min(redundant, key=ratios.__getitem__))  # the regulariser's doing
 
 
 def _checked_window(
@@ -210,13 +223,57 @@ def _limits_on_coarse_frames(window: _Window) -> np.ndarray:
     return at[::stride]
 
 
+# a task the stack needs raises the regulariser's χ by this share or more once removed;
+# measured at σ = 1e-3 rad: tasks a regulariser dragged (the other hand, com_xy) 0.994–1.017,
+# true tasks 1.033–2.9 (pink and the weighted IK's motions; noiseless true tasks 68–1156)
+NEEDED_RISE = 0.05
+
+
+def _needed(ratio: float) -> float:
+    """How surely a task is needed, from its :func:`_regulariser_ratios` ratio r:
+    clip((r − 1) / :data:`NEEDED_RISE`, 0, 1) — 0.5 at half the rise, where the stack is as
+    likely wrong as right."""
+    return float(np.clip((ratio - 1.0) / NEEDED_RISE, 0.0, 1.0))
+
+
+def _regulariser_ratios(selection: _Selection) -> dict[str, float]:
+    """Task → χ of the posture regulariser refitted without that task, over its χ with every
+    selected task (``{}`` unless the stack ends with a regulariser). A task the stack needs
+    leaves motion the regulariser cannot follow once removed (a ratio above 1); one the
+    regulariser explains as well (its side effect: the other hand dragged toward the
+    reference posture) leaves the ratio at 1."""
+    window = selection.window
+    library, names = window.context.library, selection.selected
+    if len(names) < 2 or library[names[-1]].kind != "posture":
+        return {}
+    kept = window.fit(names[-1])
+    if kept.model != "posture-regulariser" or "velocity_chi" not in kept.details:
+        return {}
+    ratios = {}
+    rcond = window.settings.rcond
+    for name in names[:-1]:
+        projector = selection.constrained
+        for other in names[:-1]:
+            if other != name:
+                projector = _projector_update(projector, window.control_jacobian(other), rcond)
+        _, noise = selection.project(projector)
+        refit = _posture_regulariser(window, names[-1], projector, noise)
+        chi = refit.details["velocity_chi"] if refit is not None else float("inf")
+        ratios[name] = float(chi / max(kept.details["velocity_chi"], 1e-300))
+    return ratios
+
+
 def _recognised_stack(
-    selection: _Selection, held: list[HeldConstraint], limited: dict[str, float]
+    selection: _Selection,
+    held: list[HeldConstraint],
+    limited: dict[str, float],
+    ratios: dict[str, float],
 ) -> Stack:
     """The selection's outcome as a :class:`Stack`: each selected task with its full fit, and
 
         unexplained = S(P q̇) / S(P_c q̇) at the end,
-        confidence = clip(1 − unexplained, 0, 1) · min over tasks of their confidence,
+        confidence = clip(1 − unexplained, 0, 1) · min over tasks of their confidence
+                     · min over tasks above a posture regulariser of :func:`_needed`,
 
     with unexplained = 0 when P_c q̇ did not stand out of the noise (nothing to explain).
     """
@@ -228,6 +285,7 @@ def _recognised_stack(
     moving = selection.moving
     unexplained = float(selection.significance / selection.significance0) if moving else 0.0
     weakest = min((t.confidence for t in recognised), default=1.0)
+    needed = min((_needed(r) for r in ratios.values()), default=1.0)
     return Stack(
         robot=context.robot.source,
         tasks=tuple(recognised),
@@ -235,7 +293,7 @@ def _recognised_stack(
         limited_joints=limited,
         remaining_ratio=np.array(selection.ratios),
         unexplained=unexplained,
-        confidence=float(np.clip(1.0 - unexplained, 0.0, 1.0) * weakest),
+        confidence=float(np.clip(1.0 - unexplained, 0.0, 1.0) * weakest * needed),
         noise_std=context.velocity.noise_std,
         t_start=window.t_start,
         t_end=window.t_end,

@@ -434,7 +434,7 @@ def _push(state: _Selection, best: _Candidate, round_: list[_Candidate]) -> None
     of the motion is the energy it removed, (E(P q̇) − E(P' q̇)) / E(P_c q̇)."""
     window, dt = state.window, state.window.dt
     chosen = best.name
-    if window.context.library[chosen].kind == "posture" and best.fit.model != PATH_MODEL:
+    if best.fit.model == "posture-regulariser":
         window.keep(chosen, best.fit)  # what is reported: the regulariser's fit
     # (the posture following the stroke reports its fit over all its joints, window.fit)
     control = window.control_jacobian(chosen)

@@ -118,7 +118,10 @@ class Stack:
             each selection, over the energy after the constraints (paper Fig. 7).
         unexplained: significance of the motion left at the end, as a fraction of that before
             any selection (projected displacement; 0 when everything is explained).
-        confidence: in [0, 1]: 1 − unexplained, times the weakest task's confidence.
+        confidence: in [0, 1]: 1 − unexplained, times the weakest task's confidence, times
+            how surely the least needed task above a posture regulariser is needed (the
+            regulariser refitted without it: a side effect it explains as well makes the
+            stack doubtful; ``identify._needed``).
         noise_std: joint noise σ [rad] used.
         t_start, t_end: the window [s].
         projected_norms: ``(len(tasks) + 2, T')`` ‖P q̇‖(t) before any projection, after the
