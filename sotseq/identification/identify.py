@@ -37,7 +37,6 @@ import functools
 from collections.abc import Sequence
 
 import numpy as np
-from scipy.ndimage import maximum_filter1d
 
 from sotseq.errors import MotionError, SotseqError
 from sotseq.identification.context import (
@@ -46,7 +45,12 @@ from sotseq.identification.context import (
     IdentificationSettings,
     prepare_identification,
 )
-from sotseq.identification.limits import joints_at_limits, limit_rows, limited_joint_names
+from sotseq.identification.limits import (
+    joints_at_limits,
+    limit_rows,
+    limited_joint_names,
+    widened,
+)
 from sotseq.identification.projector import _constraint_projector, _projector_update
 from sotseq.identification.regulariser import _posture_regulariser
 from sotseq.identification.selection import _select_tasks, _Selection, _start_selection
@@ -146,18 +150,28 @@ def _identify_with(
     (:func:`_needed` < 0.5: its side effect) is left out and the selection run again, once:
     a stack still carrying such a task is kept, doubtful (its confidence says so)."""
     stop = _checked_window(context, start, stop, contacts, constraints)
-    excluded: set[str] = set()
-    while True:
-        window = _Window(context, start, stop, model, stack_continues)  # its fits afresh
-        held, limited, projector = _constraints(window, contacts, constraints)
-        selection = _start_selection(window, [c.name for c in held], projector)
-        selection.taken |= excluded
-        _select_tasks(selection)
+    window = _Window(context, start, stop, model, stack_continues)
+    held, limited, projector = _constraints(window, contacts, constraints)
+    selection = _selected(window, held, projector)
+    ratios = _regulariser_ratios(selection)
+    redundant = [name for name, ratio in ratios.items() if _needed(ratio) < 0.5]
+    if redundant:  # the regulariser's side effect: left out, the selection run again
+        window.forget(selection.selected[-1])  # the regulariser's fit is refitted
+        selection = _selected(window, held, projector, min(redundant, key=ratios.__getitem__))
         ratios = _regulariser_ratios(selection)
-        redundant = [name for name, ratio in ratios.items() if _needed(ratio) < 0.5]
-        if not redundant or excluded:  # one side effect at most: more says the model is wrong
-            return _recognised_stack(selection, held, limited, ratios)
-        excluded.add(min(redundant, key=ratios.__getitem__))  # the regulariser's doing
+    return _recognised_stack(selection, held, limited, ratios)
+
+
+def _selected(
+    window: _Window, held: list[HeldConstraint], projector: np.ndarray, excluded: str = ""
+) -> _Selection:
+    """The selection loop run on ``window`` from the constraints' projector, the candidate
+    ``excluded`` (if any) left out."""
+    selection = _start_selection(window, [c.name for c in held], projector)
+    if excluded:
+        selection.taken.add(excluded)
+    _select_tasks(selection)
+    return selection
 
 
 def _checked_window(
@@ -216,9 +230,7 @@ def _limits_on_coarse_frames(window: _Window) -> np.ndarray:
     at = joints_at_limits(
         window.context.robot, velocity.q[window.frames], velocity.qdot[window.frames]
     )
-    blend = velocity.window // 2
-    if blend and at.any():
-        at = maximum_filter1d(at.astype(np.uint8), 2 * blend + 1, axis=0).astype(bool)
+    at = widened(at, velocity.window // 2)
     stride = window.coarse.step or 1
     return at[::stride]
 

@@ -13,6 +13,7 @@ Identification therefore holds such a joint as a constraint on the frames it sit
 from __future__ import annotations
 
 import numpy as np
+from scipy.ndimage import maximum_filter1d
 
 from sotseq.robots.model import RobotModel
 
@@ -40,6 +41,14 @@ def joints_at_limits(
         if qdot is not None and np.isfinite(limit) and limit > 0:
             at[:, iv] |= np.abs(qdot[:, iv]) >= VELOCITY_LIMIT_SHARE * limit
     return at
+
+
+def widened(at: np.ndarray, half: int) -> np.ndarray:
+    """``at`` ``(T, ...)`` bool with every frame that is True spread ``half`` frames either
+    side along time: the smoothed velocity blends a joint's stop over half a filter window."""
+    if half <= 0 or not at.any():
+        return at
+    return maximum_filter1d(at.astype(np.uint8), 2 * half + 1, axis=0).astype(bool)
 
 
 def position_limit_onsets(robot: RobotModel, q: np.ndarray) -> np.ndarray:

@@ -172,6 +172,11 @@ class _Window:
         """Report ``fit`` for ``name`` (a fit made elsewhere, e.g. the posture regulariser's)."""
         self._fits[(name, -1)] = fit
 
+    def forget(self, name: str) -> None:
+        """Drop the full fit of ``name`` kept or cached (a regulariser's, before a new
+        selection fits it again)."""
+        self._fits.pop((name, -1), None)
+
     def control_jacobian(self, name: str) -> np.ndarray:
         """The Jacobian projected out once ``name`` is selected: its error's at the fitted
         target (differs from the feature's for gaze and for a frame position fitted under

@@ -428,7 +428,6 @@ def _running(
         if (
             earlier is not None
             and earlier.model == task.model
-            and earlier.mapped.target.shape == task.mapped.target.shape
             and np.linalg.norm(earlier.mapped.target - task.mapped.target) <= CONTINUED
         ):
             ran = (start - previous.start) * dt - previous.delays.get(task.name, 0.0)

@@ -29,7 +29,6 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from scipy.ndimage import maximum_filter1d
 from scipy.signal import find_peaks, savgol_filter
 
 from sotseq.errors import MotionError
@@ -41,7 +40,7 @@ from sotseq.identification import (
     prepare_identification,
     stack_to_json,
 )
-from sotseq.identification.limits import position_limit_onsets
+from sotseq.identification.limits import position_limit_onsets, widened
 from sotseq.identification.velocity import POLYORDER
 from sotseq.motion import Motion
 from sotseq.robots.candidates import CandidateLibrary
@@ -156,7 +155,7 @@ def detect_boundaries(
         onsets = _near_limit_onsets(context)
         # the motion's scale, away from joints stopping at a limit: one can shake the others
         # far more than a stack switch does, and must not hide the switches
-        scale = float(np.max(rise[~onsets], initial=0.0)) if not onsets.all() else np.max(rise)
+        scale = float(np.max(rise[~onsets] if not onsets.all() else rise))
         peaks, _ = find_peaks(rise, height=max(noise, settings.relative_height * scale))
         peaks = _kept_apart(rise, peaks, onsets[peaks], edge)
         return peaks[(peaks >= edge) & (peaks <= len(rise) - edge)]
@@ -176,13 +175,9 @@ def _near_limit_onsets(context: IdentificationContext) -> np.ndarray:
     """``(T,)`` bool: the frames within half a filter window of a joint coming to rest at a
     position limit. The joint speed changes there whether or not the stack does
     (:func:`~sotseq.identification.limits.position_limit_onsets`)."""
-    onsets = position_limit_onsets(context.robot, context.velocity.q)
     near = np.zeros(len(context.velocity.q), dtype=bool)
-    near[onsets] = True
-    reach = (context.velocity.window or 5) // 2 + 1
-    if onsets.size:
-        near = maximum_filter1d(near.astype(np.uint8), 2 * reach + 1).astype(bool)
-    return near
+    near[position_limit_onsets(context.robot, context.velocity.q)] = True
+    return widened(near, (context.velocity.window or 5) // 2 + 1)
 
 
 def _kept_apart(
