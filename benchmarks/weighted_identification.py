@@ -1,10 +1,13 @@
-"""Weighted-task identification (inverse KKT) against the truth of weighted-IK scenarios.
+"""Weighted-task identification (the velocities a weighted IK predicts) against the truth of
+weighted-IK scenarios.
 
 For each scenario and noise level, seeds 0…n−1: exact-set accuracy, median relative errors of
 the weights (relative to the posture regulariser's) and gains, median target error, and the
 time of the weighted identification over the strict-priority identification of the same
-motion (issue 13's bar: at most 2×), both on a context prepared once with a 0.025 s velocity
-window (the weights need an exact velocity).
+motion (issue 13's bar: at most 2×), both on a context prepared once with the default
+settings (0.1 s velocity window). A gaze's target error is the angle [rad] between the
+directions from the head to the recognised and the true points (its distance is weakly
+determined), the others' a distance [m].
 
     python benchmarks/weighted_identification.py [--n 20] [--scenarios qp-right-hand ...]
 """
@@ -16,21 +19,27 @@ import time
 
 import numpy as np
 
-from sotseq.identification import IdentificationSettings, identify_window, prepare_identification
+from sotseq.identification import identify_window, prepare_identification
 from sotseq.identification.weighted import identify_weighted
 from sotseq.simulation.scenarios import generate
 
-SCENARIOS = ["qp-right-hand", "qp-both-hands", "pink-right-hand", "pink-both-hands"]
-WINDOW = 0.025  # [s]
+SCENARIOS = [
+    "qp-right-hand",
+    "qp-both-hands",
+    "qp-hands-gaze-com",
+    "pink-right-hand",
+    "pink-both-hands",
+    "pink-hands-gaze-com",
+]
 
 
 def measure(scenario: str, noise: float, seeds: range) -> dict[str, float]:
-    exact, weights, gains, targets, ratios = [], [], [], [], []
+    exact, weights, gains, targets, angles, ratios = [], [], [], [], [], []
     for seed in seeds:
         motion = generate(scenario, seed=seed, noise=noise).motion
         assert motion.truth is not None
         truth = {t["name"]: t for t in motion.truth["segments"][0]["tasks"] if not t["held"]}
-        context = prepare_identification(motion, settings=IdentificationSettings(window=WINDOW))
+        context = prepare_identification(motion)
         start = time.perf_counter()
         stack = identify_weighted(context, motion.contacts)
         weighted = time.perf_counter() - start
@@ -46,15 +55,26 @@ def measure(scenario: str, noise: float, seeds: range) -> dict[str, float]:
             gains.append(abs(task.gain / expected["gain"] - 1.0))
             if task.name != "posture":
                 weights.append(abs(task.weight / (expected["weight"] / reference) - 1.0))
-                targets.append(float(np.linalg.norm(task.target - np.array(expected["target"]))))
+                truth_target = np.array(expected["target"])
+                if task.kind == "gaze":
+                    origin = context.sweep.extras[task.name]["origin"][-1]
+                    angles.append(_angle(task.target - origin, truth_target - origin))
+                else:
+                    targets.append(float(np.linalg.norm(task.target - truth_target)))
     median = lambda values: float(np.median(values)) if values else float("nan")  # noqa: E731
     return {
         "exact": float(np.mean(exact)),
         "weight": median(weights),
         "gain": median(gains),
         "target": median(targets),
+        "gaze": median(angles),
         "time": median(ratios),
     }
+
+
+def _angle(a: np.ndarray, b: np.ndarray) -> float:
+    cosine = a @ b / (np.linalg.norm(a) * np.linalg.norm(b))
+    return float(np.arccos(np.clip(cosine, -1.0, 1.0)))
 
 
 def main() -> None:
@@ -65,15 +85,16 @@ def main() -> None:
     args = parser.parse_args()
     print(
         "| scenario | σ [rad] | exact set | median weight error | median gain error "
-        "| median target error [m] | time / strict |"
+        "| median target error [m] | median gaze error [rad] | time / strict |"
     )
-    print("|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|")
     for scenario in args.scenarios:
         for noise in args.noise:
             row = measure(scenario, noise, range(args.n))
             print(
                 f"| {scenario} | {noise:g} | {row['exact']:.2f} | {row['weight']:.2g} "
-                f"| {row['gain']:.2g} | {row['target']:.2g} | {row['time']:.2f}× |"
+                f"| {row['gain']:.2g} | {row['target']:.2g} | {row['gaze']:.2g} "
+                f"| {row['time']:.2f}× |"
             )
 
 

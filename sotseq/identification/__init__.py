@@ -18,7 +18,7 @@
 - :mod:`sotseq.identification.plausibility`: the ranges outside which a fitted parameter is
   reported unidentifiable.
 - :mod:`sotseq.identification.weighted`: weighted-task identification of a weighted-QP IK
-  (the inverse KKT), beside the strict-priority one.
+  (the velocities it predicts, fitted to the motion), beside the strict-priority one.
 """
 
 from sotseq.identification.context import (

@@ -1,80 +1,91 @@
-"""Weighted-task identification: the inverse KKT of a weighted-QP differential IK.
+"""Weighted-task identification: the weighted-QP differential IK whose velocities the motion shows.
 
 A weighted IK (pink, placo, mink, :class:`~sotseq.simulation.generators.WeightedIKController`)
 chooses at each frame
 
-    q̇ = argmin Σᵢ wᵢ‖Jᵢ q̇ + λᵢ eᵢ‖² + δ‖q̇‖²   subject to   J_c q̇ = −λ_c e_c,
+    q̇ = argmin Σᵢ wᵢ‖Jᵢ q̇ + λᵢ eᵢ‖² + ‖J_r q̇ + λ_r e_r‖² + δ‖q̇‖²   subject to   J_c q̇ = 0,
 
-so its q̇ satisfies, in the null space N(t) of the hard rows J_c (contacts, and the joints
-sitting at a position or velocity limit at that frame, which a QP's box holds),
+the reference task r (the posture regulariser, :data:`REFERENCE`) at weight 1 and the
+others' weights relative to it. In the null space N(t) of the hard rows (contacts, and the
+joints sitting at a position or velocity limit at that frame, which a QP's box holds),
+q̇ = N z with
 
-    Nᵀ [Σᵢ wᵢ Jᵢᵀ(Jᵢ q̇ + λᵢ (sᵢ(q) − sᵢ*)) + δ q̇] = 0
+    H(w) z = −g,   H = Σᵢ wᵢ ÑᵢᵀÑᵢ + ÑᵣᵀÑᵣ + δ I,   g = Σᵢ aᵢ Ñᵢᵀ eᵢ + λ_r Ñᵣᵀ e_r,   Ñ = J N,
 
-(Englert, Vien & Toussaint, IJRR 2017). For a task whose error is linear in its target,
-e = s(q) − s* with J = ∂s/∂q (frame positions, CoM, relative positions, postures), that is
-linear in (wᵢ, aᵢ = wᵢλᵢ, bᵢ = wᵢλᵢsᵢ*, δ): one least-squares problem over all frames. The
-reference task's weight is 1 (the posture regulariser's, :data:`REFERENCE`), which makes it
-inhomogeneous. Tasks are chosen by backward elimination from every candidate: a candidate
-whose weight comes out below the regulariser's, or whose gain non-positive, is no task of a
-weighted IK and goes first, then one whose term in the stationarity does not stand out of
-the residual left, then the one whose removal lowers the Bayesian information criterion
-most, while one does. Then
+aᵢ = wᵢλᵢ. Every error is written e = c + M s*, linear in the target: s − s* for features
+(frame positions, CoM, relative positions, posture), the translation of pink's body-frame
+log₆ to the pose (R₀, s*) (R₀ the frame's orientation when the window starts), and a gaze's
+error linearised about its current point. With the weights fixed, g — hence the predicted
+velocity z = −H⁻¹g — is linear in (aᵢ, bᵢ = aᵢ sᵢ*) and the regulariser's (λ_r, λ_r s_r*):
+one least-squares problem over all frames against the measured z = Nᵀq̇. The weights (and δ)
+are searched for around it, on a log scale, by least squares (variable projection); targets
+whose Jacobian depends on them are then moved to b/a and the fit repeated
+(:data:`TARGET_ROUNDS`). Then λᵢ = aᵢ/wᵢ, sᵢ* = bᵢ/aᵢ.
 
-    λᵢ = aᵢ / wᵢ,   sᵢ* = bᵢ / aᵢ,
+Why the predicted velocity and not the stationarity Σᵢ wᵢ Jᵢᵀ(Jᵢq̇ + λᵢeᵢ) + … = 0 (the
+inverse KKT of Englert, Vien & Toussaint, IJRR 2017, which this module fitted before, and
+which is linear in every unknown): its terms are the tasks' residuals times their weights.
+With weights 10³ the regulariser's, a target 0.1 mm off moves them more than the whole
+regulariser's term, so its minimum is a needle no search finds from first guesses 1–2 mm
+off, and joint noise of 1e-3 rad, multiplied by 10³ as well, buries it. In the prediction a
+target δ off costs λδ of velocity, and noise enters once.
 
-and the weights are reported relative to the reference's.
+Tasks are chosen by backward elimination from every candidate: one whose gain comes out
+non-positive or whose weight is below the regulariser's goes first, then the one whose
+removal lowers the Bayesian information criterion most, while one does. Error conventions
+are fitted as hypotheses (:data:`CONVENTIONS`), the one leaving the smaller misfit kept: a
+frame position's ``world`` (p − p*) or ``body-log6`` (pink's ``FrameTask`` with no
+orientation cost) for the candidates whose library entry lists ``body-log``; a gaze's
+``image-plane`` (this project's :class:`~sotseq.tasks.GazeTask`) or ``axis`` (e = R x̂ − u,
+pink-style). The measured velocity is the identification's filtered one.
 
-Two things a controller decides that the stationarity must be written with are fitted as
-hypotheses (:data:`HYPOTHESES`), the one leaving the smaller residual kept:
-
-- the velocity: a continuous-time IK is seen through the filtered derivative; a controller
-  solving one QP per sample and integrating its step (pink) satisfies the condition exactly
-  with the forward step (q_{k+1} ⊖ q_k)/dt at q_k;
-- a frame position's error: ``world``, p − p*; or ``body-log6``, the translation part of the
-  body-frame log₆(T*⁻¹T) to the pose (R₀, p*) — pink's ``FrameTask`` with no orientation
-  cost, R₀ the frame's orientation when the window starts, tried for the candidates whose
-  library entry lists the ``body-log`` convention. That error is linear in p*, its Jacobian
-  is not: each target is searched for (:func:`_refined_targets`).
-
-Scope (issue 13 continues): the velocity level only; posture, CoM, relative positions and
-frame positions (orientation, pose and gaze candidates are not tried); one stack per window;
-weights need an exact velocity (noiseless motions); the strict-priority identifier
-(:mod:`sotseq.identification.identify`) stays the default.
+Scope (issue 13 continues): the velocity level only; posture, CoM, relative positions, frame
+positions and gazes (orientation and pose candidates are not tried); one stack per window;
+the strict-priority identifier (:mod:`sotseq.identification.identify`) stays the default.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 import pinocchio as pin
-from scipy.optimize import least_squares, lsq_linear
+from scipy.optimize import least_squares
 
 from sotseq.errors import IdentificationError
 from sotseq.identification.context import IdentificationContext
 from sotseq.identification.limits import joints_at_limits
-from sotseq.tasks import FramePositionTask, Task
+from sotseq.identification.task_models import (
+    body_log_translation,
+    fit_exponential_decay,
+    gaze_image_error,
+)
+from sotseq.tasks import FramePositionTask, GazeTask, Task
+from sotseq.tasks.gaze_task import batched_axis_gaze, batched_gaze_jacobian
 from sotseq.threads import single_blas_thread
 
 REFERENCE = "posture"  # the candidate whose weight the others are relative to
-STAND_OUT = 3.0  # a task's term must exceed this many times the residual the fit leaves
-TARGET_EVALUATIONS = 60  # residual evaluations refining the body-convention targets
-# (velocity, frame-task error): a continuous-time IK seen through the filtered derivative,
-# with world errors; a per-sample QP integrated forward (pink), with pink's body-frame
-# errors; and the two mixed. World errors first: they cost one fit each.
-HYPOTHESES = (
-    ("filtered", "world"),
-    ("forward", "world"),
-    ("forward", "body"),
-    ("filtered", "body"),
-)
-# a world-error hypothesis leaving less of the stationarity than this needs no body-frame one
-# (whose target search costs ~20 fits): the project's own weighted IK leaves 0.1-2 %, pink's
-# 5-16 % with world errors and 1e-9 with its own
-EXPLAINED_RESIDUAL = 0.03
 STRIDE_SECONDS = 0.02  # [s] frames used: one per stride (the filtered q̇ has nothing faster)
+TARGET_ROUNDS = 6  # fits, each moving the targets a Jacobian depends on to where it put them
+TARGET_TOLERANCE = 1e-7  # [m] targets that moved less than this end the rounds
+TARGET_STEP = 0.02  # [m] a round moves a frame position's target by at most this…
+GAZE_TURN = 0.05  # [rad] …and a gaze's direction by at most this
+START_WEIGHT = 100.0  # the weights' first guess, relative to the regulariser's
+START_DAMPING = 1e-6  # δ's first guess (pink: 1e-12, this project's weighted IK: 1e-6)
+# the range searched: weights relative to the regulariser's; δ down to where H stays
+# invertible in double precision, up to a damping that dominates the regulariser
+MIN_WEIGHT, MAX_WEIGHT = 1e-3, 1e9
+MIN_DAMPING, MAX_DAMPING = 1e-10, 10.0
+WEIGHT_EVALUATIONS = 20  # misfit evaluations per weight searched, at most
+GAZE_START_DEPTH = 2.0  # [m] a gaze point's first guess: this far along the axis's limit
+# a hypothesis: (frame-position convention, gaze convention)
+CONVENTIONS = (
+    ("world", "image-plane"),
+    ("world", "axis"),
+    ("body-log6", "image-plane"),
+    ("body-log6", "axis"),
+)
 
 
 @dataclass(frozen=True)
@@ -86,9 +97,11 @@ class WeightedTask:
         weight: wᵢ / w_reference.
         gain: λᵢ [1/s].
         target: sᵢ* (for the reference posture: in the joint directions the contacts and the
-            tasks leave free only; elsewhere it is not identified).
-        convention: the error fitted: ``world`` (s(q) − s*) or, for a frame position,
-            ``body-log6`` (the translation of pink's body-frame log₆ to (R₀, p*)).
+            tasks leave free only; elsewhere it is not identified; for a gaze, a point along
+            the direction found, whose distance is weakly determined).
+        convention: the error fitted: ``world`` (s(q) − s*); for a frame position
+            ``body-log6`` (the translation of pink's body-frame log₆ to (R₀, s*)); for a
+            gaze ``image-plane`` or ``axis``.
     """
 
     name: str
@@ -102,8 +115,8 @@ class WeightedTask:
 @dataclass(frozen=True)
 class WeightedStack:
     """The weighted IK recognised in a window: its tasks (the reference included), the
-    damping δ / w_reference, the residual left over the stationarity's scale, and the
-    velocity hypothesis that fitted (``filtered`` or ``forward``, see :data:`HYPOTHESES`)."""
+    damping δ / w_reference, and the velocity misfit left over the measured velocity's
+    norm (in the hard rows' null space)."""
 
     robot: str
     tasks: tuple[WeightedTask, ...]
@@ -111,7 +124,6 @@ class WeightedStack:
     relative_residual: float
     t_start: float
     t_end: float
-    velocity: str = "filtered"
 
     @property
     def names(self) -> list[str]:
@@ -122,7 +134,7 @@ class WeightedStack:
 
 
 def linear_error(task: Task) -> bool:
-    """Whether the task's error is s(q) − s* with J = ∂s/∂q (what this identifier fits)."""
+    """Whether the task's error is s(q) − s* with J = ∂s/∂q (fitted with the world error)."""
     return type(task).error is Task.error and type(task).jacobian is Task.jacobian
 
 
@@ -136,10 +148,8 @@ def identify_weighted(
 ) -> WeightedStack:
     """The weighted IK behind frames ``[start, stop)`` of a prepared context.
 
-    The hypotheses of :data:`HYPOTHESES` — how the controller's q̇ relates to the samples,
-    and which error its frame-position tasks use — are fitted in turn (a body-frame one
-    only while none so far leaves at most :data:`EXPLAINED_RESIDUAL`), and the one
-    leaving the smallest relative residual is returned (it says which it is).
+    Each hypothesis of :data:`CONVENTIONS` is fitted with every candidate, the one leaving
+    the smallest misfit is kept, and its tasks are chosen by backward elimination.
 
     Raises:
         IdentificationError: the library has no ``reference`` candidate with a linear error.
@@ -159,258 +169,371 @@ def identify_weighted(
     stride = max(1, round(STRIDE_SECONDS / context.dt))
     frames = np.arange(start, stop - 1, stride)
     null = _null_spaces(context, contacts, frames)
-    candidates = [
-        name
-        for name in library.names
-        if name not in contacts and name != reference and linear_error(library[name])
-    ]
-    # the velocity estimate's errors are correlated over its filter window: one sample each
-    samples = max(round((stop - start) / max(context.velocity.window, 1)), 2)
-    body = [  # the candidates whose library entry asks for pink's body-frame error
-        name
-        for name in candidates
-        if isinstance(task := library[name], FramePositionTask) and "body-log" in task.conventions
-    ]
-    kinematics: dict[str, tuple[list[Any], np.ndarray]] = {}
-    stacks: list[WeightedStack] = []
-    for velocity, convention in HYPOTHESES:  # the cheap ones first
-        if convention == "body":
-            if min(stacks, key=_residual).relative_residual <= EXPLAINED_RESIDUAL:
-                break  # explained with world errors: no target search
-            kinematics = kinematics or _frame_kinematics(context, body, frames)
-        frames_used = kinematics if convention == "body" else {}
-        stacks.append(
-            _hypothesis(
-                context, reference, candidates, frames, null, samples, velocity, frames_used
-            )
-        )
-    return min(stacks, key=_residual)
-
-
-def _residual(stack: WeightedStack) -> float:
-    return stack.relative_residual
-
-
-def _hypothesis(
-    context: IdentificationContext,
-    reference: str,
-    candidates: list[str],
-    frames: np.ndarray,
-    null: np.ndarray,
-    samples: int,
-    velocity: str,
-    kinematics: dict[str, tuple[list[Any], np.ndarray]],
-) -> WeightedStack:
-    """The stack under one hypothesis: its velocity, and the frame positions fitted with the
-    body-frame error (those of ``kinematics``; none: every error is the world one)."""
-    qdot = _velocity(context, frames, velocity)
-    body = set(kinematics)
-    base = _regressors(context, reference, frames, null, qdot)
-    damping = np.einsum("tvk,tv->tk", null, qdot)[..., None]  # Nᵀ q̇: δ's column
-    rhs = -base[:, :, 0].ravel()  # the reference's w = 1 term
-    fixed = [base[:, :, 1:], damping]
-    world = {name: _regressors(context, name, frames, null, qdot) for name in candidates}
-    # body targets: each refined alone with the regulariser, from where its frame ends; the
-    # chosen ones refined together after the elimination (their Jacobians move with them)
-    targets = {name: _final_position(context, name, frames) for name in body}
-
-    def blocks_at(names: list[str], trial: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-        return _blocks(names, kinematics, world, null, qdot, {**targets, **trial})
-
-    for name in body:
-        targets.update(
-            _refined_targets(
-                fixed, rhs, [name], {name}, targets, lambda t, n=[name]: blocks_at(n, t)
-            )
-        )
-    if len(body) > 1:  # then together: alone, each one's fit misses the others
-        every = sorted(body)
-        targets.update(
-            _refined_targets(fixed, rhs, every, body, targets, lambda t: blocks_at(every, t))
-        )
-    blocks = _blocks(candidates, kinematics, world, null, qdot, targets)
-    blocks = {name: block for name, block in blocks.items() if _moves(block, base)}
-    chosen = _eliminate(fixed, blocks, rhs, samples)
-    if body & set(chosen):
-        together = body & set(chosen)
-        targets.update(
-            _refined_targets(fixed, rhs, chosen, together, targets, lambda t: blocks_at(chosen, t))
-        )
-        blocks.update(blocks_at(chosen, {}))
-    fit = _solve(fixed, [blocks[name] for name in chosen], rhs)
-    conventions = {name: "body-log6" if name in body else "world" for name in chosen}
-    return _stack(context, reference, chosen, fit, rhs, frames, velocity, conventions)
-
-
-def _refined_targets(
-    fixed: list[np.ndarray],
-    rhs: np.ndarray,
-    candidates: list[str],
-    body: set[str],
-    targets: dict[str, np.ndarray],
-    blocks_at: Any,
-) -> dict[str, np.ndarray]:
-    """The targets of the ``body`` candidates that minimise the residual of the fit of the
-    ``candidates``, each target a parameter of its own error and Jacobian (variable
-    projection: at each trial the weights and gains are solved for, bounded to be positive —
-    unbounded, a target 3 mm off already fits better with a negative weight than the truth's
-    neighbourhood, and the search runs away; scipy's least_squares)."""
-    names = sorted(body)
-    fixed_columns = sum(f.shape[-1] for f in fixed)
-
-    def residual(vector: np.ndarray) -> np.ndarray:
-        trial = {name: vector[3 * i : 3 * i + 3] for i, name in enumerate(names)}
-        blocks = blocks_at(trial)
-        columns = []
-        for name in candidates:
-            block = blocks[name]
-            if name in body:  # the error at the trial target: e = c + M p*
-                block = np.concatenate(
-                    [block[..., :1], block[..., 1:2] + block[..., 2:] @ trial[name][:, None]],
-                    axis=2,
-                )
-            columns.append(block)
-        matrix = np.concatenate([c.reshape(-1, c.shape[-1]) for c in [*fixed, *columns]], axis=1)
-        norms = np.linalg.norm(matrix, axis=0)
-        norms[norms == 0] = 1.0
-        # weights and gains of a weighted IK are positive: only such fits count
-        lower = np.full(matrix.shape[1], -np.inf)
-        lower[fixed_columns:] = 0.0
-        solution = lsq_linear(matrix / norms, rhs, bounds=(lower, np.inf), method="bvls")
-        return rhs - (matrix / norms) @ solution.x
-
-    start = np.concatenate([targets[name] for name in names])
-    result = least_squares(residual, start, x_scale=0.01, max_nfev=TARGET_EVALUATIONS)
-    return {name: result.x[3 * i : 3 * i + 3] for i, name in enumerate(names)}
-
-
-def _blocks(
-    candidates: list[str],
-    kinematics: dict[str, tuple[list[Any], np.ndarray]],
-    world: dict[str, np.ndarray],
-    null: np.ndarray,
-    qdot: np.ndarray,
-    targets: dict[str, np.ndarray],
-) -> dict[str, np.ndarray]:
-    """Every candidate's columns: body-convention ones at their current targets."""
-    return {
-        name: _body_regressors(kinematics[name], null, qdot, targets[name])
-        if name in kinematics
-        else world[name]
-        for name in candidates
+    measured = np.einsum("tvk,tv->tk", null, context.velocity.qdot[frames])
+    names = [n for n in library.names if n not in contacts and n != reference]
+    candidates = [n for n in names if linear_error(library[n]) or _searched(library[n], "")]
+    hypotheses = {
+        (frame, gaze)
+        for frame, gaze in CONVENTIONS
+        if frame == "world" or any(_searched(library[n], frame) for n in candidates)
+        if gaze == "image-plane" or any(isinstance(library[n], GazeTask) for n in candidates)
     }
+    problem = _Problem(context, frames, null, measured, reference)
+    fits = []
+    for frame, gaze in sorted(hypotheses):
+        errors = {name: _Error.of(context, name, frames, frame, gaze) for name in candidates}
+        errors = {name: e for name, e in errors.items() if problem.moves(e)}
+        fits.append(problem.fit(errors, {name: START_WEIGHT for name in errors}))
+    best = min(fits, key=lambda fit: fit.rss)
+    # the velocity estimate's errors are correlated over its filter window, and independent
+    # from joint to joint: one sample per window and null-space direction
+    windows = max(round((stop - start) / max(context.velocity.window, 1)), 2)
+    samples = windows * null.shape[2]
+    chosen = _eliminate(problem, best, samples)
+    return problem.stack(problem.fit(chosen.errors, chosen.weights, chosen.damping))
 
 
-def _velocity(context: IdentificationContext, frames: np.ndarray, kind: str) -> np.ndarray:
-    """q̇ at ``frames``: the filtered estimate, or the forward step (q_{k+1} ⊖ q_k)/dt that a
-    controller solving one QP per sample and integrating it (pink) applied at q_k."""
-    if kind == "filtered":
-        return context.velocity.qdot[frames]
-    q, model = context.motion.q, context.robot.model
-    return np.array([pin.difference(model, q[k], q[k + 1]) for k in frames]) / context.dt
+def _searched(task: Task, convention: str) -> bool:
+    """Whether a candidate's target is searched for under a frame-position convention
+    (``""``: any): a gaze always; a frame position whose entry lists ``body-log``."""
+    if isinstance(task, GazeTask):
+        return True
+    body = isinstance(task, FramePositionTask) and "body-log" in task.conventions
+    return body and convention in ("", "body-log6")
 
 
-def _final_position(context: IdentificationContext, name: str, frames: np.ndarray) -> np.ndarray:
-    """Where the frame ends: the first guess of a body-convention target."""
-    return np.array(context.sweep.features[name][frames[-1]][:3])
+class _Error:
+    """A candidate's error e = c + M s* and Jacobian J at the frames used, for its target
+    (``target``; those of ``world`` errors do not depend on it)."""
+
+    def __init__(
+        self,
+        name: str,
+        kind: str,
+        convention: str,
+        kinematics: tuple[np.ndarray, ...],
+        target: np.ndarray | None,
+    ) -> None:
+        self.name, self.kind, self.convention = name, kind, convention
+        self.kinematics, self.target = kinematics, None if target is None else np.array(target)
+        self.parts = self._parts()
+        self.terms: tuple[np.ndarray, np.ndarray] | None = None  # :meth:`_Problem._terms`
+
+    @classmethod
+    def of(
+        cls,
+        context: IdentificationContext,
+        name: str,
+        frames: np.ndarray,
+        frame_convention: str,
+        gaze_convention: str,
+    ) -> _Error:
+        task, sweep = context.library[name], context.sweep
+        rows = frames - sweep.first
+        kinematics: tuple[np.ndarray, ...]
+        if isinstance(task, GazeTask):
+            extras = sweep.extras[name]
+            kinematics = (
+                extras["origin"][rows],
+                extras["rotation"][rows],
+                extras["local_jacobian"][rows],
+            )
+            return cls(
+                name, task.kind, gaze_convention, kinematics, _gaze_start(context, name, frames)
+            )
+        if frame_convention == "body-log6" and _searched(task, "body-log6"):
+            extras = sweep.extras[name]
+            kinematics = (
+                sweep.features[name][rows][:, :3],
+                extras["rotation"][rows],
+                extras["local_jacobian"][rows],
+            )
+            start = _converging(context, name, frames)
+            return cls(name, task.kind, "body-log6", kinematics, start)
+        kinematics = (sweep.jacobians[name][rows], sweep.features[name][rows])
+        return cls(name, task.kind, "world", kinematics, None)
+
+    def at(self, target: np.ndarray) -> _Error:
+        return _Error(self.name, self.kind, self.convention, self.kinematics, target)
+
+    def _parts(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """J ``(T, f, nv)``, c ``(T, f)`` and M ``(T, f, d)``."""
+        if self.convention == "world":
+            jacobian, feature = self.kinematics
+            frames, f = feature.shape
+            return jacobian, feature, -np.broadcast_to(np.eye(f), (frames, f, f))
+        assert self.target is not None  # a convention whose error depends on the target
+        if self.convention == "body-log6":
+            return _body_parts(self.kinematics, self.target)
+        return _gaze_parts(self.kinematics, self.target, self.convention)
+
+    def moved_to(self, target: np.ndarray) -> np.ndarray:
+        """Towards where a fit's b/a puts the target, by at most :data:`TARGET_STEP` (its
+        error is linearised about the current one: far from it, b/a is not where the task
+        goes). A gaze turns by at most :data:`GAZE_TURN` and keeps its distance from the
+        head: its error and Jacobian barely see the distance, it is found by its direction."""
+        assert self.target is not None
+        step = target - self.target
+        if self.kind != "gaze":
+            length = max(float(np.linalg.norm(step)), 1e-300)
+            return self.target + step * min(1.0, TARGET_STEP / length)
+        origin = self.kinematics[0][-1]
+        current, wanted = self.target - origin, target - origin
+        distance = float(np.linalg.norm(current))
+        current, wanted = current / distance, wanted / max(float(np.linalg.norm(wanted)), 1e-300)
+        angle = float(np.arccos(np.clip(current @ wanted, -1.0, 1.0)))
+        if angle > GAZE_TURN:  # along the great circle, GAZE_TURN from the current direction
+            normal = wanted - (current @ wanted) * current
+            normal /= max(float(np.linalg.norm(normal)), 1e-300)
+            wanted = np.cos(GAZE_TURN) * current + np.sin(GAZE_TURN) * normal
+        return origin + distance * wanted
 
 
-def _frame_kinematics(
-    context: IdentificationContext, names: list[str], frames: np.ndarray
-) -> dict[str, tuple[list[Any], np.ndarray]]:
-    """Each frame position's placements and body (LOCAL) Jacobians ``(T, 6, nv)`` at
-    ``frames``: what its body-frame error needs, whatever its target. The sweep records both
-    for a candidate whose conventions include ``body-log`` (its rotation and LOCAL Jacobian
-    extras, beside its position)."""
-    rows = frames - context.sweep.first
-    kinematics = {}
-    for name in names:
-        extras = context.sweep.extras[name]
-        positions = context.sweep.features[name][rows]
-        rotations = extras["rotation"][rows]
-        poses = [pin.SE3(r, p) for r, p in zip(rotations, positions, strict=True)]
-        kinematics[name] = (poses, extras["local_jacobian"][rows])
-    return kinematics
+def _converging(context: IdentificationContext, name: str, frames: np.ndarray) -> np.ndarray:
+    """Where an exponential fitted to the frame's path converges: both errors vanish there,
+    and the fit extrapolates a task that has not converged (where the frame ends is 9 cm off
+    for a hand at λ = 1.5 /s after 3 s)."""
+    rows = np.arange(frames[0], frames[-1] + 1) - context.sweep.first
+    path = context.sweep.features[name][rows][:, :3]
+    fit = fit_exponential_decay(context.sweep.times[rows], path)
+    return np.asarray(fit.target, float) if fit.gain > 0 else path[-1].copy()
 
 
-def _body_regressors(
-    kinematics: tuple[list[Any], np.ndarray],
-    null: np.ndarray,
-    qdot: np.ndarray,
-    target: np.ndarray,
-) -> np.ndarray:
-    """``(T, k, 5)`` the columns of (w, a, b = a p*) for a frame position whose error is the
-    translation of pink's body-frame log₆(T*⁻¹T) to the pose T* = (R₀, p*), R₀ the frame's
-    orientation at the window's first frame: e = −V⁻¹(θ)R₀ᵀ(p − p*), linear in p* as
-    e = c + M p*; its Jacobian −[Jlog₆(T*⁻¹T) J_b]₀:₃ depends on p* too, and is taken at
-    ``target`` (:func:`_refined_targets` moves it)."""
-    poses, local = kinematics
-    pose = pin.SE3(poses[0].rotation.copy(), np.asarray(target, float))
-    columns = np.zeros((len(poses), null.shape[2], 5))
-    for i, placement in enumerate(poses):
-        relative = pose.actInv(placement)
-        jacobian = -(pin.Jlog6(relative) @ local[i])[:3]
-        rotation = relative.rotation
-        # M: e is linear in p* with slope V⁻¹(θ) R₀ᵀ (log₆'s translation part is linear)
-        slope = (
-            np.column_stack([pin.log6(pin.SE3(rotation, axis)).linear for axis in np.eye(3)])
-            @ pose.rotation.T
+def _gaze_start(context: IdentificationContext, name: str, frames: np.ndarray) -> np.ndarray:
+    """A gaze point's first guess: :data:`GAZE_START_DEPTH` from the head's last position
+    along the direction the axis converges to."""
+    axis = _converging(context, name, frames)
+    origin = context.sweep.extras[name]["origin"][frames[-1] - context.sweep.first]
+    return origin + GAZE_START_DEPTH * axis / max(float(np.linalg.norm(axis)), 1e-12)
+
+
+def _body_parts(
+    kinematics: tuple[np.ndarray, ...], target: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """pink's body-frame error to T* = (R₀, p*): e = −log₆(T*⁻¹T).linear, the translation of
+    log₆(T⁻¹T*) (:func:`body_log_translation`), linear in p*; its Jacobian
+    −[Jlog₆(T*⁻¹T) J_b]₀:₃ is taken at ``target``."""
+    positions, rotations, local = kinematics
+    pose = pin.SE3(rotations[0], target)
+    jacobian = np.stack(
+        [
+            -(pin.Jlog6(pose.actInv(pin.SE3(r, p))) @ j)[:3]
+            for r, p, j in zip(rotations, positions, local, strict=True)
+        ]
+    )
+    error = body_log_translation(target, rotations[0], positions, rotations)
+    origin = np.zeros_like(positions)
+    slope = np.stack(
+        [body_log_translation(axis, rotations[0], origin, rotations) for axis in np.eye(3)],
+        axis=2,
+    )
+    return jacobian, error - slope @ target, slope
+
+
+def _gaze_parts(
+    kinematics: tuple[np.ndarray, ...], target: np.ndarray, convention: str
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A gaze's error toward ``target`` linearised in the target, e ≈ e₀ + E(s* − target),
+    with E = ∂e/∂s*: −(I − uuᵀ)/‖r‖ for the axis alignment e = R x̂ − u (u = r/‖r‖,
+    r = s* − o), D Rᵀ for the image-plane e = (c_y, c_z)/c_x, c = Rᵀ(s* − o)."""
+    origins, rotations, local = kinematics
+    if convention == "axis":
+        error, jacobian = batched_axis_gaze(target, origins, rotations, local)
+        offsets = target - origins
+        distances = np.linalg.norm(offsets, axis=1)[:, None, None]
+        u = offsets / distances[:, :, 0]
+        slope = -(np.eye(3) - u[:, :, None] * u[:, None, :]) / distances
+    else:
+        error = gaze_image_error(target, origins, rotations)
+        jacobian = batched_gaze_jacobian(target, origins, rotations, local)
+        c = np.einsum("tji,tj->ti", rotations, target - origins)
+        depth = np.maximum(c[:, 0], 1e-3)
+        quotient = np.zeros((len(c), 2, 3))
+        quotient[:, :, 0] = -c[:, 1:] / depth[:, None] ** 2
+        quotient[:, 0, 1] = quotient[:, 1, 2] = 1.0 / depth
+        slope = quotient @ np.transpose(rotations, (0, 2, 1))
+    return jacobian, error - slope @ target, slope
+
+
+@dataclass(frozen=True)
+class _Fit:
+    errors: dict[str, _Error]  # the chosen tasks' errors, at their targets
+    weights: dict[str, float]
+    damping: float
+    coefficients: np.ndarray  # each task's (a, b…), then the regulariser's (λ_r, λ_r s_r*)
+    rss: float
+
+    def block(self, i: int) -> np.ndarray:
+        sizes = [e.parts[2].shape[2] + 1 for e in self.errors.values()]
+        start = sum(sizes[:i])
+        return self.coefficients[start : start + sizes[i]]
+
+    def gains(self) -> dict[str, float]:
+        return {
+            name: float(self.block(i)[0] / self.weights[name]) for i, name in enumerate(self.errors)
+        }
+
+
+class _Problem:
+    """The measured velocities in the hard rows' null space and the regulariser's parts,
+    shared by every fit of a window."""
+
+    def __init__(self, context, frames, null, measured, reference: str) -> None:
+        self.context, self.frames, self.null, self.measured = context, frames, null, measured
+        self.reference = _Error.of(context, reference, frames, "world", "")
+        self.scale = float(np.linalg.norm(measured))
+
+    def moves(self, error: _Error) -> bool:
+        """Whether a candidate moves in the hard rows' null space at all (a feature the
+        contacts hold, the feet's distance, does not)."""
+        projected = np.einsum("tfv,tvk->tfk", error.parts[0], self.null)
+        reference = np.einsum("tfv,tvk->tfk", self.reference.parts[0], self.null)
+        return bool(np.linalg.norm(projected) > 1e-6 * np.linalg.norm(reference))
+
+    def fit(
+        self,
+        errors: dict[str, _Error],
+        weights: dict[str, float],
+        damping: float = START_DAMPING,
+        rounds: int = TARGET_ROUNDS,
+    ) -> _Fit:
+        """The weights from ``weights`` and ``damping``, then the targets a Jacobian depends
+        on, in up to ``rounds`` rounds."""
+        fit = self._weights(errors, weights, damping)
+        for _ in range(rounds):
+            moved = {}
+            for i, (name, error) in enumerate(fit.errors.items()):
+                a, *b = fit.block(i)
+                if error.target is not None and a > 0:
+                    target = error.moved_to(np.array(b) / a)
+                    if np.all(np.isfinite(target)):
+                        moved[name] = target
+            if not moved:
+                break
+            shift = max(float(np.linalg.norm(moved[n] - errors[n].target)) for n in moved)
+            errors = {n: e.at(moved[n]) if n in moved else e for n, e in fit.errors.items()}
+            fit = self._weights(errors, fit.weights, fit.damping)
+            if shift < TARGET_TOLERANCE:
+                break
+        return fit
+
+    def _weights(
+        self, errors: dict[str, _Error], weights: dict[str, float], damping: float
+    ) -> _Fit:
+        names = list(errors)
+        terms = [self._terms(e) for e in errors.values()]
+        fixed, reference = self._terms(self.reference)
+        grams = np.stack([fixed * 0, *(gram for gram, _ in terms)])[1:]  # (n, T, k, k)
+        forces = np.concatenate([*(c for _, c in terms), reference], axis=2)  # g = forces · θ
+        identity = np.eye(self.null.shape[2])
+
+        def solve(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            hessian = fixed + values[-1] * identity + np.einsum("n,ntkl->tkl", values[:-1], grams)
+            try:
+                predicted = -np.linalg.solve(hessian, forces)  # z = predicted · θ
+            except np.linalg.LinAlgError:  # weights beyond double precision: no prediction
+                return np.zeros(forces.shape[-1]), self.measured.ravel()
+            matrix = predicted.reshape(-1, predicted.shape[-1])
+            norms = np.linalg.norm(matrix, axis=0)
+            norms[norms == 0] = 1.0
+            scaled, *_ = np.linalg.lstsq(matrix / norms, self.measured.ravel(), rcond=None)
+            coefficients = scaled / norms
+            return coefficients, self.measured.ravel() - matrix @ coefficients
+
+        lower = np.log([*[MIN_WEIGHT] * len(names), MIN_DAMPING])
+        upper = np.log([*[MAX_WEIGHT] * len(names), MAX_DAMPING])
+        start = np.log([*(weights[n] for n in names), damping])
+        start = np.clip(start, lower + 1e-9, upper - 1e-9)
+        result = least_squares(
+            lambda logs: solve(np.exp(logs))[1],
+            start,
+            x_scale=1.0,
+            bounds=(lower, upper),
+            # a weight or δ that does not matter drifts on a plateau towards its bound:
+            # stopped once the misfit changes by less than 1e-6 of itself
+            ftol=1e-6,
+            xtol=1e-6,
+            max_nfev=WEIGHT_EVALUATIONS * (len(names) + 1),
         )
-        error = -pin.log6(relative).linear
-        projected = null[i].T @ jacobian.T  # NᵀJᵀ (k, 3)
-        columns[i, :, 0] = projected @ (jacobian @ qdot[i])
-        columns[i, :, 1] = projected @ (error - slope @ target)
-        columns[i, :, 2:] = projected @ slope
-    return columns
+        values = np.exp(result.x)
+        coefficients, residual = solve(values)
+        return _Fit(
+            errors,
+            dict(zip(names, values[:-1].tolist(), strict=True)),
+            float(values[-1]),
+            coefficients,
+            float(residual @ residual),
+        )
+
+    def _terms(self, error: _Error) -> tuple[np.ndarray, np.ndarray]:
+        """A task's ÑᵀÑ ``(T, k, k)`` and its columns of g ``(T, k, 1 + d)``: Ñᵀc and ÑᵀM
+        (for the regulariser, ÑᵣᵀÑᵣ and its (λ_r, λ_r s_r*) columns); computed once."""
+        if error.terms is None:
+            tilde = np.einsum("tfv,tvk->tfk", error.parts[0], self.null)
+            _, c, slope = error.parts
+            columns = np.concatenate(
+                [
+                    np.einsum("tfk,tf->tk", tilde, c)[..., None],
+                    np.einsum("tfk,tfd->tkd", tilde, slope),
+                ],
+                axis=2,
+            )
+            error.terms = (np.einsum("tfk,tfl->tkl", tilde, tilde), columns)
+        return error.terms
+
+    def stack(self, fit: _Fit) -> WeightedStack:
+        context = self.context
+        tasks = []
+        for i, (name, error) in enumerate(fit.errors.items()):
+            a, *b = fit.block(i)
+            w = fit.weights[name]
+            target = np.array(b) / a
+            tasks.append(WeightedTask(name, error.kind, w, a / w, target, error.convention))
+        gain, *rest = fit.coefficients[-(1 + len(self.reference.parts[1][0])) :]
+        reference = WeightedTask(
+            self.reference.name, self.reference.kind, 1.0, float(gain), np.array(rest) / gain
+        )
+        times = context.sweep.times
+        return WeightedStack(
+            robot=context.robot.source,
+            tasks=(reference, *tasks),
+            damping=fit.damping,
+            relative_residual=float(np.sqrt(fit.rss) / max(self.scale, 1e-300)),
+            t_start=float(times[self.frames[0]]),
+            t_end=float(times[self.frames[-1]]),
+        )
 
 
-def _term(block: np.ndarray, coefficients: np.ndarray) -> np.ndarray:
-    """A task's term of the stationarity, Nᵀ wJᵀ(Jq̇ + λ(s − s*)), at every frame."""
-    return block.reshape(-1, block.shape[-1]) @ coefficients
-
-
-def _moves(block: np.ndarray, base: np.ndarray) -> bool:
-    """Whether a candidate moves in the hard rows' null space at all (a feature the contacts
-    hold, the feet's distance, has no column there)."""
-    scale = np.linalg.norm(base[:, :, 2:])
-    return bool(np.linalg.norm(block[:, :, 2:]) > 1e-6 * scale)
-
-
-def _eliminate(
-    fixed: list[np.ndarray], blocks: dict[str, np.ndarray], rhs: np.ndarray, samples: int
-) -> list[str]:
-    """Backward elimination from every candidate. While any is, drop the one whose weight is
-    the furthest below the regulariser's or whose gain the most negative (the reference is
-    the regulariser: every task weighs more); then, while any is, the one whose term stands
-    least out of the residual (:data:`STAND_OUT`: a residual that is model error, not white
-    noise, is partly absorbed by any further candidate); then, while one does, the one whose
-    removal lowers the BIC most. (Forward selection takes a CoM first: it moves with every
-    limb, so alone it explains more than any one hand, and the hands never displace it.)
-    The BIC counts ``samples`` effective samples: one per window of the velocity filter,
-    over which the errors of the estimate, shared by all of a frame's rows, are correlated.
-    """
-    chosen = list(blocks)
-    while chosen:
-        fit = _solve(fixed, [blocks[name] for name in chosen], rhs)
-        # a weight below the regulariser's (1) or a non-positive gain: no task of a weighted IK
-        signs = [min(fit.block(i)[0] - 1.0, fit.block(i)[1]) for i in range(len(chosen))]
-        if min(signs) <= 0:
-            chosen.pop(int(np.argmin(signs)))
+def _eliminate(problem: _Problem, fit: _Fit, samples: int) -> _Fit:
+    """Backward elimination from every candidate. While any is, drop the one whose gain is
+    the most negative or whose weight the furthest below the regulariser's (1: every task of
+    the IK weighs more); then, while one does, the one whose removal lowers the BIC most.
+    The BIC counts ``samples`` effective samples (:func:`identify_weighted`)."""
+    while fit.errors:
+        gains = fit.gains()
+        signs = {n: min(fit.weights[n] - 1.0, gains[n]) for n in fit.errors}
+        worst = min(signs, key=signs.__getitem__)
+        if signs[worst] <= 0:
+            fit = _without(problem, fit, worst)
             continue
-        terms = [np.linalg.norm(_term(blocks[name], fit.block(i))) for i, name in enumerate(chosen)]
-        if min(terms) < STAND_OUT * np.sqrt(fit.rss):
-            chosen.pop(int(np.argmin(terms)))
-            continue
-        bic = _bic(fit, samples)
-        trials = []
-        for i in range(len(chosen)):
-            rest = chosen[:i] + chosen[i + 1 :]
-            trials.append(_bic(_solve(fixed, [blocks[name] for name in rest], rhs), samples))
-        best = int(np.argmin(trials))
-        if trials[best] >= bic:
+        trials = {name: _without(problem, fit, name) for name in fit.errors}
+        best = min(trials, key=lambda n: _bic(trials[n], samples))
+        if _bic(trials[best], samples) >= _bic(fit, samples):
             break
-        chosen.pop(best)
-    return chosen
+        fit = trials[best]
+    return fit
+
+
+def _without(problem: _Problem, fit: _Fit, name: str) -> _Fit:
+    """The fit without ``name``, from the weights and targets of ``fit`` (not moved)."""
+    errors = {n: e for n, e in fit.errors.items() if n != name}
+    return problem.fit(errors, fit.weights, fit.damping, rounds=0)
+
+
+def _bic(fit: _Fit, samples: int) -> float:
+    """n log(RSS / n) + p log n over ``samples`` effective samples."""
+    parameters = fit.coefficients.size + len(fit.weights) + 1
+    return samples * np.log(max(fit.rss, 1e-300) / samples) + parameters * np.log(samples)
 
 
 def _null_spaces(
@@ -439,95 +562,3 @@ def _at_limits(context: IdentificationContext, frames: np.ndarray) -> np.ndarray
     :func:`~sotseq.identification.limits.joints_at_limits`)."""
     q, qdot = context.velocity.q[frames], context.velocity.qdot[frames]
     return joints_at_limits(context.robot, q, qdot).astype(float)
-
-
-def _regressors(
-    context: IdentificationContext,
-    name: str,
-    frames: np.ndarray,
-    null: np.ndarray,
-    qdot: np.ndarray,
-) -> np.ndarray:
-    """``(T, k, 2 + dim)`` the columns of (w, a, b) for candidate ``name``:
-    NᵀJᵀJq̇, NᵀJᵀs and −NᵀJᵀ."""
-    jacobian = context.sweep.jacobians[name][frames]  # (T, f, nv)
-    feature = context.sweep.features[name][frames]  # (T, f)
-    projected = np.einsum("tvk,tfv->tkf", null, jacobian)  # NᵀJᵀ (T, k, f)
-    task_velocity = np.einsum("tfv,tv->tf", jacobian, qdot)
-    return np.concatenate(
-        [
-            np.einsum("tkf,tf->tk", projected, task_velocity)[..., None],
-            np.einsum("tkf,tf->tk", projected, feature)[..., None],
-            -projected,
-        ],
-        axis=2,
-    )
-
-
-@dataclass(frozen=True)
-class _Fit:
-    coefficients: np.ndarray  # fixed columns first, then each block's (w, a, b…)
-    fixed_columns: int
-    block_sizes: tuple[int, ...]
-    rss: float
-
-    def block(self, i: int) -> np.ndarray:
-        start = self.fixed_columns + sum(self.block_sizes[:i])
-        return self.coefficients[start : start + self.block_sizes[i]]
-
-
-def _solve(fixed: list[np.ndarray], blocks: list[np.ndarray], rhs: np.ndarray) -> _Fit:
-    columns = [c.reshape(-1, c.shape[-1]) for c in [*fixed, *blocks]]
-    matrix = np.concatenate(columns, axis=1)
-    norms = np.linalg.norm(matrix, axis=0)
-    norms[norms == 0] = 1.0
-    scaled, *_ = np.linalg.lstsq(matrix / norms, rhs, rcond=None)
-    coefficients = scaled / norms
-    residual = rhs - matrix @ coefficients
-    return _Fit(
-        coefficients,
-        sum(c.shape[-1] for c in fixed),
-        tuple(b.shape[-1] for b in blocks),
-        float(residual @ residual),
-    )
-
-
-def _bic(fit: _Fit, samples: int) -> float:
-    """n log(RSS / n) + p log n over ``samples`` effective samples."""
-    parameters = fit.coefficients.size
-    return samples * np.log(max(fit.rss, 1e-300) / samples) + parameters * np.log(samples)
-
-
-def _stack(
-    context: IdentificationContext,
-    reference: str,
-    chosen: list[str],
-    fit: _Fit,
-    rhs: np.ndarray,
-    frames: np.ndarray,
-    velocity: str,
-    conventions: dict[str, str],
-) -> WeightedStack:
-    library = context.library
-    dim = library[reference].dim
-    reference_gain = float(fit.coefficients[0])
-    reference_target = fit.coefficients[1 : 1 + dim] / reference_gain
-    tasks = [
-        WeightedTask(
-            reference, library[reference].kind, 1.0, reference_gain, reference_target, "world"
-        )
-    ]
-    for i, name in enumerate(chosen):
-        w, a, *b = fit.block(i)
-        kind = library[name].kind
-        tasks.append(WeightedTask(name, kind, float(w), a / w, np.array(b) / a, conventions[name]))
-    times = context.sweep.times
-    return WeightedStack(
-        robot=context.robot.source,
-        tasks=tuple(tasks),
-        damping=float(fit.coefficients[1 + dim]),
-        relative_residual=float(np.sqrt(fit.rss / max(rhs @ rhs, 1e-300))),
-        t_start=float(times[frames[0]]),
-        t_end=float(times[frames[-1]]),
-        velocity=velocity,
-    )

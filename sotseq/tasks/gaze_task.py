@@ -116,3 +116,22 @@ def batched_gaze_jacobian(
         quotient = (dc[:, k] * depth - c[:, k : k + 1] * dc[:, 0]) / depth**2
         rows.append(np.where(clipped, dc[:, k] / _MIN_DEPTH, quotient))
     return np.stack(rows, axis=1)
+
+
+def batched_axis_gaze(
+    target: np.ndarray, origins: np.ndarray, rotations: np.ndarray, local_jacobians: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The 3-D axis-alignment gaze error ``(T, 3)`` and its Jacobian ``(T, 3, nv)`` toward
+    ``target`` ``(3,)`` — the convention of gaze tasks written as e = a − u, a = R x̂ the axis
+    and u = r/‖r‖ the unit direction of r = p* − o (pink-style tasks), not this module's
+    image-plane one; both vanish at the same configurations. With the LOCAL velocity (v, ω),
+    ȧ = −R[x̂]ₓ ω and u̇ = −(I − uuᵀ) R v / ‖r‖, so J = −R[x̂]ₓ J_ω + (I − uuᵀ) R J_v / ‖r‖."""
+    offsets = target - origins
+    distances = np.maximum(np.linalg.norm(offsets, axis=1), _MIN_DEPTH)[:, None]
+    directions = offsets / distances
+    error = rotations @ _AXIS - directions
+    tangent = (np.eye(3) - directions[:, :, None] * directions[:, None, :]) / distances[:, :, None]
+    jacobian = -(rotations @ pin.skew(_AXIS)) @ local_jacobians[:, 3:] + (
+        tangent @ rotations @ local_jacobians[:, :3]
+    )
+    return error, jacobian

@@ -426,3 +426,25 @@ def test_known_robot_loads_and_library_builds(robot_name: str) -> None:
         assert jacobian.shape == (task.dim, robot.nv) and np.all(np.isfinite(jacobian))
         numeric = numerical_jacobian(robot, lambda s, t=task, g=target: t.error(s, g), q)
         assert_jacobian_close(jacobian, numeric, f"{robot_name}/{task.name} de/dq")
+
+
+def test_the_batched_axis_gaze_is_the_per_frame_one_of_the_pink_peer() -> None:
+    """Error and Jacobian of the 3-D axis alignment over a motion, against the pink peer's
+    per-frame function (checked against finite differences in the pink generator's tests)."""
+    from sotseq.simulation.pink_controller import axis_gaze_error
+    from sotseq.tasks.gaze_task import batched_axis_gaze
+
+    rng = np.random.default_rng(3)
+    placements = [
+        pin.SE3(pin.rpy.rpyToMatrix(*rng.uniform(-0.5, 0.5, 3)), rng.uniform(-0.3, 0.3, 3))
+        for _ in range(7)
+    ]
+    local = rng.normal(size=(7, 6, 11))
+    target = np.array([1.8, 0.3, 0.4])
+    origins = np.array([p.translation for p in placements])
+    rotations = np.array([p.rotation for p in placements])
+    error, jacobian = batched_axis_gaze(target, origins, rotations, local)
+    for k, placement in enumerate(placements):
+        expected_error, expected_jacobian = axis_gaze_error(placement, local[k], target)
+        np.testing.assert_allclose(error[k], expected_error, atol=1e-12)
+        np.testing.assert_allclose(jacobian[k], expected_jacobian, atol=1e-12)
