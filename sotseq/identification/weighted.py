@@ -386,9 +386,12 @@ class _Problem:
     def moves(self, error: _Error) -> bool:
         """Whether a candidate moves in the hard rows' null space at all (a feature the
         contacts hold, the feet's distance, does not)."""
-        projected = np.einsum("tfv,tvk->tfk", error.parts[0], self.null)
-        reference = np.einsum("tfv,tvk->tfk", self.reference.parts[0], self.null)
-        return bool(np.linalg.norm(projected) > 1e-6 * np.linalg.norm(reference))
+
+        def size(gram: np.ndarray) -> float:  # ‖Ñ‖_F² = Σ trace ÑᵀÑ
+            return float(np.einsum("tkk->", gram))
+
+        gram, reference = self._terms(error)[0], self._terms(self.reference)[0]
+        return size(gram) > 1e-12 * size(reference)
 
     def fit(
         self,
@@ -423,7 +426,7 @@ class _Problem:
         names = list(errors)
         terms = [self._terms(e) for e in errors.values()]
         fixed, reference = self._terms(self.reference)
-        grams = np.stack([fixed * 0, *(gram for gram, _ in terms)])[1:]  # (n, T, k, k)
+        grams = np.array([gram for gram, _ in terms]).reshape(len(terms), *fixed.shape)
         forces = np.concatenate([*(c for _, c in terms), reference], axis=2)  # g = forces · θ
         identity = np.eye(self.null.shape[2])
 
