@@ -44,6 +44,7 @@ from sotseq.identification import (
     projected_motion_norms,
     stack_to_json,
 )
+from sotseq.identification.context import FAMILIES
 from sotseq.identification.replay import replay_stack
 from sotseq.io.motion_files import read_motion, write_motion
 from sotseq.motion import Motion
@@ -116,14 +117,23 @@ def _identification_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--contacts", default=None, help="comma-separated candidate names")
     parser.add_argument("--window", type=WINDOW, default=0.1, help="velocity filter window [s]")
     parser.add_argument("--noise", type=NOISE, default=None, help="joint noise σ [rad] if known")
+    parser.add_argument(
+        "--family",
+        choices=FAMILIES,
+        default="auto",
+        help="controller family: auto compares strict priority with a weighted QP where the "
+        "stack may be a soft controller's",
+    )
 
 
 def _settings(args: argparse.Namespace) -> IdentificationSettings:
     """The identification settings of the options (ranges checked by their parser types);
     ``identify --mocap`` starts from the motion-capture preset."""
     if getattr(args, "mocap", False):
-        return IdentificationSettings.for_motion_capture(window=args.window, noise_std=args.noise)
-    return IdentificationSettings(window=args.window, noise_std=args.noise)
+        return IdentificationSettings.for_motion_capture(
+            window=args.window, noise_std=args.noise, family=args.family
+        )
+    return IdentificationSettings(window=args.window, noise_std=args.noise, family=args.family)
 
 
 def _cmd_identify(args: argparse.Namespace) -> int:
@@ -155,6 +165,8 @@ MAX_LIMITED_SHOWN = 4  # joints at a limit printed (Romeo's 24 locked fingers si
 
 def _print_stack(stack: Stack) -> None:
     window = f"{stack.t_start:.2f}–{stack.t_end:.2f} s"
+    if stack.family != "strict-priority":  # the order is then by decreasing weight
+        window += f", {stack.family}: w relative to the posture regulariser's"
     title = (
         f"recognised stack ({window})"
         if stack.explained

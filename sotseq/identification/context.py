@@ -27,6 +27,9 @@ from sotseq.robots.model import RobotModel, load_robot
 from sotseq.threads import single_blas_thread
 
 AUTO_MODEL = "auto"  # settings.model choosing a task model per window
+# settings.family: "auto" compares the strict-priority stack with a weighted QP where the
+# stack may be a soft controller's (:mod:`sotseq.identification.family`)
+FAMILIES = ("auto", "strict-priority", "weighted-qp")
 
 
 @dataclass(frozen=True)
@@ -56,6 +59,10 @@ class IdentificationSettings:
             second-order and minimum-jerk models (see
             :func:`sotseq.identification.identify.identify_window`), or one of
             :data:`TASK_MODELS` by name (``minimum-jerk-path`` only this way).
+        family: the controller family: ``auto`` fits a weighted QP as well where the stack
+            may be a soft controller's and keeps the better (by BIC;
+            :mod:`sotseq.identification.family`), ``strict-priority`` never does,
+            ``weighted-qp`` always reports the weighted QP.
         seed: seed of the noise-floor draws.
         tasks: the candidates that may be selected as tasks (None: all). The others can
             still be contacts, held or balance constraints, and the posture is still the
@@ -81,6 +88,7 @@ class IdentificationSettings:
     decimate: bool = True
     rcond: float = 1e-4
     model: str = "auto"
+    family: str = "auto"
     seed: int = 0
     tasks: tuple[str, ...] | None = None
     min_task_travel: float = 0.0
@@ -241,6 +249,8 @@ def prepare_identification(
     if settings.model not in TASK_MODELS and settings.model != AUTO_MODEL:
         known = sorted([*TASK_MODELS, AUTO_MODEL])
         raise SotseqError(f"unknown task model {settings.model!r}; known: {known}")
+    if settings.family not in FAMILIES:
+        raise SotseqError(f"unknown controller family {settings.family!r}; known: {FAMILIES}")
     robot = load_robot(motion.robot)
     library = candidates if candidates is not None else load_candidates(robot)
     velocity = estimate_velocity(robot, motion, settings.window, settings.noise_std)

@@ -34,7 +34,7 @@ among those of :mod:`sotseq.identification.task_models`.
 from __future__ import annotations
 
 import functools
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
@@ -44,6 +44,13 @@ from sotseq.identification.context import (
     IdentificationContext,
     IdentificationSettings,
     prepare_identification,
+)
+from sotseq.identification.family import (
+    STRICT_FAMILY,
+    WEIGHTED_FAMILY,
+    soft,
+    weighted_family,
+    weighted_stack,
 )
 from sotseq.identification.limits import (
     joints_at_limits,
@@ -63,6 +70,7 @@ from sotseq.threads import single_blas_thread
 MIN_FRAMES = 10  # fewer frames cannot show a decay, whatever the filter
 EXPLAINED_ENOUGH = 0.05  # an exponential stack leaving less of the motion than this is kept
 FIT_SHARE_FLOOR = 0.5  # a stack whose tasks fit worse than this explains nothing
+SURE = 0.9  # a stack this confident is exact nine times in ten (issue 13's bar)
 
 
 @single_blas_thread
@@ -87,6 +95,13 @@ def identify_window(
     then the simpler model; if none does, the one explaining most with the best-fitting
     tasks. Robot logs cost one identification, other motions three.
 
+    Then the controller family (``settings.family``, :mod:`sotseq.identification.family`):
+    where the exponential stack has exponential tasks over the posture regulariser (or the
+    chosen stack is doubtful), it may be a weighted QP's; one is fitted from its tasks and
+    reported instead when it explains the joint velocities better (a lower BIC on the same
+    samples) — unless the stack chosen above follows another model and the weighted QP's
+    confidence is below :data:`SURE` or the other's.
+
     Args:
         context: from :func:`prepare_identification`.
         start, stop: the frame window, inside ``context.span`` (the whole motion unless the
@@ -106,14 +121,42 @@ def identify_window(
         constraints=constraints,
         stack_continues=stack_continues,
     )
-    if context.settings.model != AUTO_MODEL:
-        return identify(context.settings.model)
+    chosen, velocity_level = _strict_stacks(identify, context.settings.model)
+    family = context.settings.family
+    if family == STRICT_FAMILY or velocity_level is None:
+        return chosen
+    if family != WEIGHTED_FAMILY and not soft(velocity_level, chosen, context):
+        return chosen
+    stop = context.span[1] if stop is None else stop
+    weighted, better = weighted_family(
+        context, velocity_level, start, stop, contacts, forced=family == WEIGHTED_FAMILY
+    )
+    if not better:
+        return chosen
+    window = _Window(context, start, stop, "exponential", stack_continues)
+    _, _, projector = _constraints(window, contacts, constraints)
+    found = weighted_stack(context, velocity_level, weighted, window, projector)
+    # a stack of another model (second-order, minimum-jerk) is not on the velocities' scale:
+    # it stays unless the weighted QP is sure (SURE) and surer
+    sure = found.confidence >= SURE and found.confidence > chosen.confidence
+    keep = chosen is not velocity_level and not sure
+    return chosen if keep and family != WEIGHTED_FAMILY else found
+
+
+def _strict_stacks(identify: Callable[[str], Stack], model: str) -> tuple[Stack, Stack | None]:
+    """The strict-priority stack of a window with the task model ``model``, or, for
+    ``auto``, the one chosen as :func:`identify_window` says; and the exponential
+    (velocity-level) stack, which a weighted QP competes with (None when ``model`` is
+    another)."""
+    if model != AUTO_MODEL:
+        stack = identify(model)
+        return stack, stack if model == "exponential" else None
     first = identify("exponential")
     if first.unexplained <= EXPLAINED_ENOUGH and _fit_share(first) >= 0.9:
-        return first
+        return first, first
     stacks = [first]
-    for model in ("minimum-jerk", "second-order"):
-        stacks.append(identify(model))
+    for other in ("minimum-jerk", "second-order"):
+        stacks.append(identify(other))
     explaining = [
         stack
         for stack in stacks
@@ -122,8 +165,10 @@ def identify_window(
         and all(t.confidence > 0 for t in stack.tasks)
     ]
     if explaining:  # the fewest tasks explaining the motion; max keeps the simplest of equals
-        return max(explaining, key=lambda stack: (-len(stack.tasks), _fit_share(stack)))
-    return max(stacks, key=lambda stack: (1.0 - stack.unexplained) * _fit_share(stack))
+        best = max(explaining, key=lambda stack: (-len(stack.tasks), _fit_share(stack)))
+    else:
+        best = max(stacks, key=lambda stack: (1.0 - stack.unexplained) * _fit_share(stack))
+    return best, first
 
 
 def _fit_share(stack: Stack) -> float:

@@ -37,7 +37,8 @@ class RecognisedTask:
             whose depth along ``target_direction`` only the head's translation reveals).
         gain: λ [1/s].
         model: the task model that fitted it.
-        residual_rms: fit residual [feature units]; r2: its coefficient of determination.
+        residual_rms: fit residual [feature units] (in a ``weighted-qp`` stack, the stack's
+            velocity misfit [rad/s]); r2: its coefficient of determination.
         explained: share of the motion (energy of P q̇) its selection removed.
         confidence: in [0, 1], from the fit quality.
         alternatives: candidates equivalent to it under the constraints (same null space).
@@ -51,7 +52,10 @@ class RecognisedTask:
         convention: the error convention that fitted (``world``: the feature minus its
             target; ``body-log``: a frame position as pink's ``FrameTask`` drives it, the
             target's rotation in ``parameters`` as target_rotation_x/y/z [rad];
-            :mod:`sotseq.tasks.frame_position_task`).
+            :mod:`sotseq.tasks.frame_position_task`); for a gaze of a weighted QP,
+            ``image-plane`` or ``axis`` (:mod:`sotseq.identification.weighted`).
+        weight: in a ``weighted-qp`` stack, the task's weight relative to the posture
+            regulariser's (None in a strict-priority stack, whose ``priority`` says it all).
     """
 
     name: str
@@ -71,6 +75,7 @@ class RecognisedTask:
     parameters: dict[str, float] = field(default_factory=dict)
     unidentifiable: dict[str, str] = field(default_factory=dict)
     convention: str = "world"
+    weight: float | None = None
     fit: TaskFit | None = field(default=None, repr=False, compare=False)
 
     @property
@@ -82,8 +87,11 @@ class RecognisedTask:
             duration = sum(self.parameters[k] for k in ("t1", "t2", "t3"))
             along = " along its path" if self.model == "minimum-jerk-path" else ""
             return f"min-jerk{along} from {self.parameters['t0']:.2f} s over {duration:.2f} s"
-        convention = " (body-log)" if self.convention != "world" else ""
-        return f"λ={self.gain:.2f}/s{convention}"
+        convention = f" ({self.convention})" if self.convention != "world" else ""
+        weight = ""
+        if self.weight is not None:
+            weight = " w=?" if "weight" in self.unidentifiable else f" w={self.weight:.3g}"
+        return f"λ={self.gain:.2f}/s{weight}{convention}"
 
 
 @dataclass(frozen=True)
@@ -132,6 +140,11 @@ class Stack:
         projection_times: ``(T',)`` [s], the frames the projections run on.
         near_misses: candidates whose motion stayed but whose task model did not fit, the
             best-fitting first (why the selection stopped short).
+        family: the controller family that explains the window best
+            (:mod:`sotseq.identification.family`): ``strict-priority`` (tasks in priority
+            order) or ``weighted-qp`` (tasks of a weighted QP, each with its ``weight``).
+        damping: a weighted QP's damping δ relative to the regulariser's weight (None for
+            strict priority).
         velocity: the velocity estimate (not serialised).
         sweep: the kinematics sweep (not serialised).
     """
@@ -150,6 +163,8 @@ class Stack:
     projection_times: np.ndarray = field(repr=False)
     near_misses: tuple[str, ...] = ()
     limited_joints: dict[str, float] = field(default_factory=dict)
+    family: str = "strict-priority"
+    damping: float | None = None
     velocity: VelocityEstimate | None = field(default=None, repr=False, compare=False)
     sweep: KinematicsSweep | None = field(default=None, repr=False, compare=False)
 
@@ -179,7 +194,8 @@ def _stack_json_task(task: RecognisedTask) -> dict[str, Any]:
         "target": None
         if "target" in unknown
         else [None if f"target[{i}]" in unknown else float(x) for i, x in enumerate(task.target)],
-        "gain": None if "gain" in unknown else float(task.gain),
+        # a minimum-jerk task has no gain (nan): JSON has no nan either
+        "gain": None if "gain" in unknown or not np.isfinite(task.gain) else float(task.gain),
         "model": task.model,
         "error_convention": task.convention,
         "residual_rms": float(task.residual_rms),
@@ -188,6 +204,7 @@ def _stack_json_task(task: RecognisedTask) -> dict[str, Any]:
         "confidence": float(task.confidence),
         "alternatives": list(task.alternatives),
         "parameters": {k: None if k in unknown else float(v) for k, v in task.parameters.items()},
+        "weight": None if task.weight is None or "weight" in unknown else float(task.weight),
         "unidentifiable": dict(unknown),
     }
     if task.other_frame is not None:
@@ -210,6 +227,8 @@ def stack_to_json(stack: Stack) -> dict[str, Any]:
         "robot": stack.robot,
         "t_start": stack.t_start,
         "t_end": stack.t_end,
+        "family": stack.family,
+        "damping": None if stack.damping is None else float(stack.damping),
         "verdict": "explained" if stack.explained else "not explained",
         "tasks": tasks if stack.explained else [],
         "closest": [] if stack.explained else tasks,

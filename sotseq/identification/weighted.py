@@ -47,7 +47,7 @@ the strict-priority identifier (:mod:`sotseq.identification.identify`) stays the
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
@@ -56,6 +56,7 @@ from scipy.optimize import least_squares
 from sotseq.errors import IdentificationError
 from sotseq.identification.context import IdentificationContext
 from sotseq.identification.limits import joints_at_limits
+from sotseq.identification.selection import _same_feature
 from sotseq.identification.task_models import (
     body_log_translation,
     fit_exponential_decay,
@@ -78,6 +79,7 @@ START_DAMPING = 1e-6  # δ's first guess (pink: 1e-12, this project's weighted I
 MIN_WEIGHT, MAX_WEIGHT = 1e-3, 1e9
 MIN_DAMPING, MAX_DAMPING = 1e-10, 10.0
 WEIGHT_EVALUATIONS = 20  # misfit evaluations per weight searched, at most
+WEIGHT_SPREAD = 0.2  # a weight whose log the misfit allows to vary more than this: undetermined
 GAZE_START_DEPTH = 2.0  # [m] a gaze point's first guess: this far along the axis's limit
 # a hypothesis: (frame-position convention, gaze convention)
 CONVENTIONS = (
@@ -102,6 +104,13 @@ class WeightedTask:
         convention: the error fitted: ``world`` (s(q) − s*); for a frame position
             ``body-log6`` (the translation of pink's body-frame log₆ to (R₀, s*)); for a
             gaze ``image-plane`` or ``axis``.
+        share: the share of the measured velocities' energy the fit loses without it.
+        evidence: how much the BIC rises when the task is left out (inf for the reference):
+            the evidence that the motion needs it (≥ 10: very strong).
+        weight_spread: the standard deviation of log wᵢ the misfit allows
+            (:func:`_weight_spreads`; 0 for the reference): above :data:`WEIGHT_SPREAD`
+            the motion does not determine the weight (a task competing with the regulariser
+            alone, or one pinned at a bound of the search).
     """
 
     name: str
@@ -110,13 +119,17 @@ class WeightedTask:
     gain: float
     target: np.ndarray
     convention: str = "world"
+    evidence: float = float("inf")
+    weight_spread: float = 0.0
+    share: float = 1.0
 
 
 @dataclass(frozen=True)
 class WeightedStack:
     """The weighted IK recognised in a window: its tasks (the reference included), the
-    damping δ / w_reference, and the velocity misfit left over the measured velocity's
-    norm (in the hard rows' null space)."""
+    damping δ / w_reference, the velocity misfit left over the measured velocity's norm (in
+    the hard rows' null space), its RMS [rad/s] and the fit's Bayesian information criterion
+    (:func:`_bic`)."""
 
     robot: str
     tasks: tuple[WeightedTask, ...]
@@ -124,6 +137,8 @@ class WeightedStack:
     relative_residual: float
     t_start: float
     t_end: float
+    bic: float = float("nan")
+    residual_rms: float = float("nan")
 
     @property
     def names(self) -> list[str]:
@@ -145,14 +160,59 @@ def identify_weighted(
     start: int = 0,
     stop: int | None = None,
     reference: str = REFERENCE,
+    candidates: Sequence[str] | None = None,
 ) -> WeightedStack:
     """The weighted IK behind frames ``[start, stop)`` of a prepared context.
 
-    Each hypothesis of :data:`CONVENTIONS` is fitted with every candidate, the one leaving
-    the smallest misfit is kept, and its tasks are chosen by backward elimination.
+    Each hypothesis of :data:`CONVENTIONS` is fitted with every candidate (or those named in
+    ``candidates``: the strict-priority stack's, :mod:`sotseq.identification.family`), the
+    one leaving the smallest misfit is kept, and its tasks are chosen by backward
+    elimination. Candidates whose error this module cannot write (orientations, poses) are
+    left out.
 
     Raises:
         IdentificationError: the library has no ``reference`` candidate with a linear error.
+    """
+    problem = velocity_problem(context, contacts, start, stop, reference)
+    library = context.library
+    fittable = [
+        n
+        for n in library.names
+        if n not in contacts and n != reference
+        if linear_error(library[n]) or _searched(library[n], "")
+    ]
+    first = fittable if candidates is None else [n for n in fittable if n in candidates]
+    hypotheses = {
+        (frame, gaze)
+        for frame, gaze in CONVENTIONS
+        if frame == "world" or any(_searched(library[n], frame) for n in fittable)
+        if gaze == "image-plane" or any(isinstance(library[n], GazeTask) for n in fittable)
+    }
+    fits = {}
+    for frame, gaze in sorted(hypotheses):
+        errors = {n: _Error.of(context, n, problem.frames, frame, gaze) for n in fittable}
+        errors = {name: e for name, e in errors.items() if problem.moves(e)}
+        start_set = {n: e for n, e in errors.items() if n in first}
+        fits[frame, gaze] = (problem.fit(start_set, dict.fromkeys(start_set, START_WEIGHT)), errors)
+    best, pool = min(fits.values(), key=lambda fit_pool: fit_pool[0].rss)
+    chosen = _eliminate(problem, _grow(problem, best, pool))
+    return problem.stack(problem.fit(chosen.errors, chosen.weights, chosen.damping))
+
+
+def velocity_problem(
+    context: IdentificationContext,
+    contacts: Sequence[str],
+    start: int = 0,
+    stop: int | None = None,
+    reference: str = REFERENCE,
+) -> _Problem:
+    """The frames ``[start, stop)`` sampled every :data:`STRIDE_SECONDS`, the hard rows'
+    null spaces there and the measured velocity in them: what every fit of the window
+    shares.
+
+    Raises:
+        IdentificationError: the library has no ``reference`` candidate with a linear
+            error, or the window is not inside the frames the context swept.
     """
     library = context.library
     if reference not in library.names or not linear_error(library[reference]):
@@ -160,37 +220,21 @@ def identify_weighted(
             f"weighted identification needs a {reference!r} candidate (posture) as the weight "
             "reference"
         )
-    if context.span != (0, context.motion.n_frames):
+    first, last = context.span
+    stop = last if stop is None else stop
+    if not first <= start < stop <= last:
         raise IdentificationError(
-            "weighted identification needs a context swept over the whole motion "
-            "(prepare_identification without moving_only)"
+            f"window [{start}, {stop}) is not inside the frames the context swept, "
+            f"[{first}, {last})"
         )
-    stop = context.motion.n_frames if stop is None else stop
     stride = max(1, round(STRIDE_SECONDS / context.dt))
     frames = np.arange(start, stop - 1, stride)
     null = _null_spaces(context, contacts, frames)
     measured = np.einsum("tvk,tv->tk", null, context.velocity.qdot[frames])
-    names = [n for n in library.names if n not in contacts and n != reference]
-    candidates = [n for n in names if linear_error(library[n]) or _searched(library[n], "")]
-    hypotheses = {
-        (frame, gaze)
-        for frame, gaze in CONVENTIONS
-        if frame == "world" or any(_searched(library[n], frame) for n in candidates)
-        if gaze == "image-plane" or any(isinstance(library[n], GazeTask) for n in candidates)
-    }
-    problem = _Problem(context, frames, null, measured, reference)
-    fits = []
-    for frame, gaze in sorted(hypotheses):
-        errors = {name: _Error.of(context, name, frames, frame, gaze) for name in candidates}
-        errors = {name: e for name, e in errors.items() if problem.moves(e)}
-        fits.append(problem.fit(errors, {name: START_WEIGHT for name in errors}))
-    best = min(fits, key=lambda fit: fit.rss)
     # the velocity estimate's errors are correlated over its filter window, and independent
     # from joint to joint: one sample per window and null-space direction
     windows = max(round((stop - start) / max(context.velocity.window, 1)), 2)
-    samples = windows * null.shape[2]
-    chosen = _eliminate(problem, best, samples)
-    return problem.stack(problem.fit(chosen.errors, chosen.weights, chosen.damping))
+    return _Problem(context, frames, null, measured, reference, windows * null.shape[2])
 
 
 def _searched(task: Task, convention: str) -> bool:
@@ -355,6 +399,81 @@ def _gaze_parts(
     return jacobian, error - slope @ target, slope
 
 
+class _VariableProjection:
+    """The misfit of the weights x = log(w₁…wₙ, δ), the coefficients θ projected out
+    (Golub & Pereyra, SIAM J. Numer. Anal. 1973), and its Jacobian.
+
+    With A(x) = −H(x)⁻¹F (the predicted velocities per coefficient, frames stacked) and
+    θ = A⁺z, the residual is r = z − Aθ. Since ∂A/∂wᵢ = −H⁻¹GᵢA (Gᵢ = ÑᵢᵀÑᵢ; for δ, I),
+
+        ∂r/∂xᵢ = wᵢ (I − AA⁺) H⁻¹Gᵢ ẑ + wᵢ (A⁺)ᵀ Aᵀ Gᵢ H⁻¹ r,   ẑ = Aθ,
+
+    a solve with n + 2 right-hand sides instead of a finite difference's n + 1 solves with
+    every coefficient's (~60). One state is kept: least squares asks for the Jacobian at the
+    point whose residual it has just evaluated.
+    """
+
+    def __init__(
+        self, fixed: np.ndarray, grams: np.ndarray, forces: np.ndarray, measured: np.ndarray
+    ) -> None:
+        self.fixed, self.grams, self.forces, self.measured = fixed, grams, forces, measured
+        self.identity = np.eye(fixed.shape[1])
+        self.logs: np.ndarray | None = None
+
+    def at(self, logs: np.ndarray) -> _VariableProjection:
+        if self.logs is None or not np.array_equal(logs, self.logs):
+            self._evaluate(np.array(logs, float))
+        return self
+
+    def _evaluate(self, logs: np.ndarray) -> None:
+        self.logs, values = logs, np.exp(logs)
+        self.values = values
+        self.hessian = (
+            self.fixed
+            + values[-1] * self.identity
+            + np.einsum("n,ntkl->tkl", values[:-1], self.grams)
+        )
+        z = self.measured.ravel()
+        try:
+            predicted = -np.linalg.solve(self.hessian, self.forces)  # z = predicted · θ
+        except np.linalg.LinAlgError:  # weights beyond double precision: no prediction
+            self.matrix = None
+            self.coefficients = np.zeros(self.forces.shape[-1])
+            self.residual = z.copy()
+            return
+        matrix = predicted.reshape(-1, predicted.shape[-1])
+        norms = np.linalg.norm(matrix, axis=0)
+        norms[norms == 0] = 1.0
+        u, s, vt = np.linalg.svd(matrix / norms, full_matrices=False)
+        rank = int(np.sum(s > np.finfo(float).eps * max(matrix.shape) * s[0])) if s.size else 0
+        self.u, self.s, self.vt, self.norms = u[:, :rank], s[:rank], vt[:rank], norms
+        projected = self.u.T @ z
+        self.matrix = matrix
+        self.coefficients = (self.vt.T @ (projected / self.s)) / norms
+        self.residual = z - self.u @ projected
+
+    def jacobian(self) -> np.ndarray:
+        """∂r/∂x ``(T·k, n + 1)``."""
+        if self.matrix is None:
+            return np.zeros((self.residual.size, self.values.size))
+        shape = self.measured.shape
+        fitted = (self.matrix @ self.coefficients).reshape(shape)
+        residual = self.residual.reshape(shape)
+        grams = [*self.grams, np.broadcast_to(self.identity, self.fixed.shape)]
+        # Gᵢẑ for every i, and H⁻¹r: one solve
+        rhs = np.stack([*(np.einsum("tkl,tl->tk", g, fitted) for g in grams), residual], axis=2)
+        solved = np.linalg.solve(self.hessian, rhs)
+        moved, inverse_residual = solved[..., :-1], solved[..., -1]
+        first = moved.reshape(-1, len(grams))
+        first = first - self.u @ (self.u.T @ first)
+        # Aᵀ Gᵢ H⁻¹ r, summed over frames, then (A⁺)ᵀ = U S⁻¹ Vᵀ diag(1/norms)
+        pulled = np.stack([np.einsum("tkl,tl->tk", g, inverse_residual) for g in grams], axis=2)
+        predicted = self.matrix.reshape(*shape, -1)
+        second = np.einsum("tkp,tkn->pn", predicted, pulled) / self.norms[:, None]
+        second = self.u @ ((self.vt @ second) / self.s[:, None])
+        return (first + second) * self.values
+
+
 @dataclass(frozen=True)
 class _Fit:
     errors: dict[str, _Error]  # the chosen tasks' errors, at their targets
@@ -362,6 +481,7 @@ class _Fit:
     damping: float
     coefficients: np.ndarray  # each task's (a, b…), then the regulariser's (λ_r, λ_r s_r*)
     rss: float
+    jacobian: np.ndarray = field(repr=False)  # ∂r/∂log(w, δ) at the fit
 
     def block(self, i: int) -> np.ndarray:
         sizes = [e.parts[2].shape[2] + 1 for e in self.errors.values()]
@@ -378,10 +498,11 @@ class _Problem:
     """The measured velocities in the hard rows' null space and the regulariser's parts,
     shared by every fit of a window."""
 
-    def __init__(self, context, frames, null, measured, reference: str) -> None:
+    def __init__(self, context, frames, null, measured, reference: str, samples: int) -> None:
         self.context, self.frames, self.null, self.measured = context, frames, null, measured
         self.reference = _Error.of(context, reference, frames, "world", "")
         self.scale = float(np.linalg.norm(measured))
+        self.samples = samples  # effective samples of the BIC
 
     def moves(self, error: _Error) -> bool:
         """Whether a candidate moves in the hard rows' null space at all (a feature the
@@ -428,44 +549,34 @@ class _Problem:
         fixed, reference = self._terms(self.reference)
         grams = np.array([gram for gram, _ in terms]).reshape(len(terms), *fixed.shape)
         forces = np.concatenate([*(c for _, c in terms), reference], axis=2)  # g = forces · θ
-        identity = np.eye(self.null.shape[2])
-
-        def solve(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-            hessian = fixed + values[-1] * identity + np.einsum("n,ntkl->tkl", values[:-1], grams)
-            try:
-                predicted = -np.linalg.solve(hessian, forces)  # z = predicted · θ
-            except np.linalg.LinAlgError:  # weights beyond double precision: no prediction
-                return np.zeros(forces.shape[-1]), self.measured.ravel()
-            matrix = predicted.reshape(-1, predicted.shape[-1])
-            norms = np.linalg.norm(matrix, axis=0)
-            norms[norms == 0] = 1.0
-            scaled, *_ = np.linalg.lstsq(matrix / norms, self.measured.ravel(), rcond=None)
-            coefficients = scaled / norms
-            return coefficients, self.measured.ravel() - matrix @ coefficients
-
+        projection = _VariableProjection(fixed, grams, forces, self.measured)
         lower = np.log([*[MIN_WEIGHT] * len(names), MIN_DAMPING])
         upper = np.log([*[MAX_WEIGHT] * len(names), MAX_DAMPING])
         start = np.log([*(weights[n] for n in names), damping])
         start = np.clip(start, lower + 1e-9, upper - 1e-9)
+        # searched as the step from the start: least squares' first trust region is the
+        # start's norm (1 when it is 0), a factor e on each weight, not log 100 on all of them
         result = least_squares(
-            lambda logs: solve(np.exp(logs))[1],
-            start,
+            lambda step: projection.at(start + step).residual,
+            np.zeros_like(start),
+            jac=lambda step: projection.at(start + step).jacobian(),
             x_scale=1.0,
-            bounds=(lower, upper),
+            bounds=(lower - start, upper - start),
             # a weight or δ that does not matter drifts on a plateau towards its bound:
             # stopped once the misfit changes by less than 1e-6 of itself
             ftol=1e-6,
             xtol=1e-6,
             max_nfev=WEIGHT_EVALUATIONS * (len(names) + 1),
         )
-        values = np.exp(result.x)
-        coefficients, residual = solve(values)
+        state = projection.at(start + result.x)
+        values, coefficients, residual = state.values, state.coefficients, state.residual
         return _Fit(
             errors,
             dict(zip(names, values[:-1].tolist(), strict=True)),
             float(values[-1]),
             coefficients,
             float(residual @ residual),
+            state.jacobian(),
         )
 
     def _terms(self, error: _Error) -> tuple[np.ndarray, np.ndarray]:
@@ -485,13 +596,31 @@ class _Problem:
         return error.terms
 
     def stack(self, fit: _Fit) -> WeightedStack:
-        context = self.context
+        """The fit as a :class:`WeightedStack`, each task with the BIC's rise without it and
+        its weight's spread."""
+        context, bic = self.context, _bic(fit, self.samples)
+        spreads = _weight_spreads(fit, self.samples)
         tasks = []
         for i, (name, error) in enumerate(fit.errors.items()):
             a, *b = fit.block(i)
             w = fit.weights[name]
             target = np.array(b) / a
-            tasks.append(WeightedTask(name, error.kind, w, a / w, target, error.convention))
+            without = _without(self, fit, name)
+            evidence = _bic(without, self.samples) - bic
+            share = (without.rss - fit.rss) / max(self.scale**2, 1e-300)
+            tasks.append(
+                WeightedTask(
+                    name,
+                    error.kind,
+                    w,
+                    a / w,
+                    target,
+                    error.convention,
+                    evidence,
+                    spreads[i],
+                    float(np.clip(share, 0.0, 1.0)),
+                )
+            )
         gain, *rest = fit.coefficients[-(1 + len(self.reference.parts[1][0])) :]
         reference = WeightedTask(
             self.reference.name, self.reference.kind, 1.0, float(gain), np.array(rest) / gain
@@ -504,14 +633,63 @@ class _Problem:
             relative_residual=float(np.sqrt(fit.rss) / max(self.scale, 1e-300)),
             t_start=float(times[self.frames[0]]),
             t_end=float(times[self.frames[-1]]),
+            bic=bic,
+            residual_rms=float(np.sqrt(fit.rss / max(self.measured.size, 1))),
         )
 
 
-def _eliminate(problem: _Problem, fit: _Fit, samples: int) -> _Fit:
+def _weight_spreads(fit: _Fit, samples: int) -> np.ndarray:
+    """The standard deviations of the log-weights ``(n,)``: the diagonal of
+    (RSS / n_eff) (JᵀJ)⁺, J the misfit's Jacobian in log(w, δ). The frames' residuals are
+    correlated within a filter window, so the information counts the effective samples: m
+    residuals in n_eff groups give σ² = RSS/m per residual and JᵀJ/(m/n_eff) of information.
+    A weight the misfit does not see (J's column ≈ 0) has an infinite spread."""
+    jacobian = fit.jacobian
+    information = jacobian.T @ jacobian
+    scale = np.sqrt(np.maximum(np.diag(information), 1e-300))
+    normalised = information / np.outer(scale, scale)
+    covariance = np.linalg.pinv(normalised, rcond=1e-10, hermitian=True) / np.outer(scale, scale)
+    variance = np.diag(covariance) * fit.rss / max(samples, 1)
+    spreads = np.sqrt(np.maximum(variance, 0.0))
+    spreads[np.diag(information) <= 1e-300] = np.inf
+    return spreads[: len(fit.weights)]
+
+
+def _grow(problem: _Problem, fit: _Fit, pool: dict[str, _Error]) -> _Fit:
+    """Forward selection from ``fit``: while one does, add the candidate of ``pool`` whose
+    addition (from :data:`START_WEIGHT`, the others' weights kept) lowers the BIC most. A
+    candidate that is part of a chosen one's feature, or contains it (the CoM and its
+    horizontal part, a frame's position and pose), replaces it rather than joins it: one
+    feature has one weight and gain."""
+    library = problem.context.library
+    while True:
+        trials = {}
+        for name, error in pool.items():
+            if name in fit.errors:
+                continue
+            kept = {
+                n: e for n, e in fit.errors.items() if not _same_feature(library[n], library[name])
+            }
+            replaced = [fit.weights[n] for n in fit.errors if n not in kept]
+            weights = {
+                **{n: fit.weights[n] for n in kept},
+                name: max(replaced, default=START_WEIGHT),
+            }
+            trials[name] = problem.fit({**kept, name: error}, weights, fit.damping)
+        if not trials:
+            return fit
+        best = min(trials, key=lambda n: _bic(trials[n], problem.samples))
+        if _bic(trials[best], problem.samples) >= _bic(fit, problem.samples):
+            return fit
+        fit = trials[best]
+
+
+def _eliminate(problem: _Problem, fit: _Fit) -> _Fit:
     """Backward elimination from every candidate. While any is, drop the one whose gain is
     the most negative or whose weight the furthest below the regulariser's (1: every task of
     the IK weighs more); then, while one does, the one whose removal lowers the BIC most.
-    The BIC counts ``samples`` effective samples (:func:`identify_weighted`)."""
+    The BIC counts the problem's effective samples (:func:`velocity_problem`)."""
+    samples = problem.samples
     while fit.errors:
         gains = fit.gains()
         signs = {n: min(fit.weights[n] - 1.0, gains[n]) for n in fit.errors}
@@ -534,9 +712,13 @@ def _without(problem: _Problem, fit: _Fit, name: str) -> _Fit:
 
 
 def _bic(fit: _Fit, samples: int) -> float:
+    """The fit's :func:`_bic_of`, its coefficients, weights and δ counted."""
+    return _bic_of(fit.rss, fit.coefficients.size + len(fit.weights) + 1, samples)
+
+
+def _bic_of(rss: float, parameters: int, samples: int) -> float:
     """n log(RSS / n) + p log n over ``samples`` effective samples."""
-    parameters = fit.coefficients.size + len(fit.weights) + 1
-    return samples * np.log(max(fit.rss, 1e-300) / samples) + parameters * np.log(samples)
+    return samples * np.log(max(rss, 1e-300) / samples) + parameters * np.log(samples)
 
 
 def _null_spaces(

@@ -31,7 +31,7 @@ from sotseq.identification.task_models import (
     information_criterion,
     target_rotation,
 )
-from sotseq.tasks import FramePositionTask, FrameTask, GazeTask, RelativePositionTask
+from sotseq.tasks import FramePositionTask, FrameTask, GazeTask, RelativePositionTask, Task
 from sotseq.tasks.frame_position_task import body_log_jacobian
 from sotseq.tasks.gaze_task import batched_gaze_jacobian
 
@@ -348,16 +348,16 @@ def _recognised(
         origin = window.context.sweep.extras[name]["origin"][window.rows.stop - 1]
         direction = (fit.target - origin) / np.linalg.norm(fit.target - origin)
     robot = window.context.robot
-    positions = window.context.velocity.q[window.frames, :3]
-    root = positions.mean(axis=0) if robot.root_nq else np.zeros(3)
+    root = window_root(window.context, window.frames)
     unidentifiable = implausible(
         robot, task, np.asarray(fit.target), fit.gain, fit.details, window.context.dt, root, origin
     )
+    frame, other_frame = task_frames(task)
     return RecognisedTask(
         name=name,
         kind=task.kind,
-        frame=task.frame if isinstance(task, FrameTask) else None,
-        other_frame=task.other_frame if isinstance(task, RelativePositionTask) else None,
+        frame=frame,
+        other_frame=other_frame,
         priority=priority,
         target=np.array(fit.target),
         gain=fit.gain,
@@ -373,3 +373,19 @@ def _recognised(
         convention=fit.convention,
         fit=fit,
     )
+
+
+def window_root(context: IdentificationContext, frames: np.ndarray | slice) -> np.ndarray:
+    """``(3,)`` the root's mean position over ``frames`` [m] (zeros for a fixed base): where
+    :func:`~sotseq.identification.plausibility.implausible` measures reach from."""
+    if not context.robot.root_nq:
+        return np.zeros(3)
+    return context.velocity.q[frames, :3].mean(axis=0)
+
+
+def task_frames(task: Task) -> tuple[str | None, str | None]:
+    """A candidate's frame and other frame, as a recognised task names them (None where the
+    kind has none)."""
+    frame = task.frame if isinstance(task, FrameTask) else None
+    other = task.other_frame if isinstance(task, RelativePositionTask) else None
+    return frame, other

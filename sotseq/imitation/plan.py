@@ -23,7 +23,9 @@ CONTACT_REASONS = ("contact", "given")  # held where they are when the motion st
 HOLD_REASONS = (*CONTACT_REASONS, "held", "balance")  # the others: where the segment starts
 SECOND_ORDER = "second-order"
 MINIMUM_JERK = ("minimum-jerk", "minimum-jerk-path")
-MODELS = ("exponential", "posture-regulariser", SECOND_ORDER, *MINIMUM_JERK)
+# a weighted QP's tasks (model ``weighted-qp``, listed by decreasing weight) are run as a
+# strict-priority stack in that order: the imitator has no weighted controller of its own yet
+MODELS = ("exponential", "posture-regulariser", "weighted-qp", SECOND_ORDER, *MINIMUM_JERK)
 
 
 @dataclass(frozen=True)

@@ -20,6 +20,7 @@ from sotseq.engine import Engine, SerialEngine
 from sotseq.errors import SotseqError
 from sotseq.identification import IdentificationSettings, Stack, identify_stack
 from sotseq.identification.replay import REPLAYABLE, replay_stack
+from sotseq.identification.stack import RecognisedTask
 from sotseq.simulation.scenarios import generate
 
 logger = logging.getLogger(__name__)
@@ -27,6 +28,7 @@ logger = logging.getLogger(__name__)
 POSITION_KINDS = ("frame_position", "com", "relative_position")
 # the task model a recogniser should report for a generator's task (truth "model")
 EXPECTED_MODEL = {"second-order": "second-order", "minimum-jerk": "minimum-jerk"}
+WEIGHTED_TRUTH = ("weighted", "weighted-qp")  # the truth's model of a weighted IK's tasks
 
 
 @dataclass(frozen=True)
@@ -46,6 +48,10 @@ class MotionResult:
     identify_seconds: float
     explained: bool = True  # the stack's verdict (Stack.explained)
     unidentifiable: tuple[str, ...] = ()  # "task.parameter" the stack reports unidentifiable
+    # relative, of a weighted QP's tasks whose weight the stack reports (truth's over its
+    # posture regulariser's)
+    weight_errors: tuple[float, ...] = ()
+    family: str = "strict-priority"
 
     @property
     def exact(self) -> bool:
@@ -93,6 +99,11 @@ class EvaluationReport:
         return float(np.median(values)) if values.size else float("nan")
 
     @property
+    def median_weight_error(self) -> float:
+        values = self._all("weight_errors")
+        return float(np.median(values)) if values.size else float("nan")
+
+    @property
     def model_choice_accuracy(self) -> float:
         values = self._all("models_correct")
         return float(np.mean(values)) if values.size else float("nan")
@@ -120,6 +131,9 @@ class EvaluationReport:
             if self._all("gain_errors").size
             else float("nan"),
             "model_choice_accuracy": self.model_choice_accuracy,
+            "weighted_qp_share": float(np.mean([r.family == "weighted-qp" for r in self.results])),
+            "median_relative_weight_error": self.median_weight_error,
+            "weights_reported": int(self._all("weight_errors").size),
             "median_replay_feature_rms": self.median_replay_feature_rms,
             "median_replay_joint_rms_rad": self.median_replay_joint_rms,
             "mean_identify_seconds": float(np.mean([r.identify_seconds for r in self.results])),
@@ -138,7 +152,7 @@ def compare(
 ) -> MotionResult:
     """Compare a recognised stack with the truth of a single-segment scenario."""
     tasks = {t["name"]: t for t in truth["segments"][0]["tasks"] if not t["held"]}
-    positions, angles, gains, models = [], [], [], []
+    positions, angles, gains, models, weights = [], [], [], [], []
     for recognised in stack.tasks:
         if recognised.name not in tasks:
             continue
@@ -160,12 +174,17 @@ def compare(
         model = EXPECTED_MODEL.get(expected.get("model", "exponential"), "exponential")
         if expected["kind"] == "posture":
             model = "posture-regulariser"
+        if recognised.model == "weighted-qp" and expected.get("model") in WEIGHTED_TRUTH:
+            model = "weighted-qp"  # the weighted QP recognised as one, the regulariser too
         models.append(recognised.model == model)
         if model == "second-order" and recognised.model == model:
             for key in ("kp", "kd"):
                 gains.append(abs(recognised.parameters[key] / expected[key] - 1.0))
         elif recognised.model == model and expected["gain"] > 0:
             gains.append(abs(recognised.gain / expected["gain"] - 1.0))
+        weight = _weight_error(recognised, expected, tasks)
+        if weight is not None:
+            weights.append(weight)
     return MotionResult(
         seed=seed,
         truth=tuple(sorted(tasks)),
@@ -182,7 +201,22 @@ def compare(
         unidentifiable=tuple(
             f"{t.name}.{parameter}" for t in stack.tasks for parameter in t.unidentifiable
         ),
+        weight_errors=tuple(weights),
+        family=stack.family,
     )
+
+
+def _weight_error(recognised: RecognisedTask, expected: dict, tasks: dict) -> float | None:
+    """|w / w_true − 1| of a weighted QP's task whose weight is reported, the true weight
+    relative to the truth's posture regulariser's (None otherwise: the regulariser itself,
+    an undetermined weight, a truth without weights)."""
+    reference = tasks.get("posture", {}).get("weight")
+    true = expected.get("weight")
+    if recognised.weight is None or "weight" in recognised.unidentifiable:
+        return None
+    if recognised.name == "posture" or not reference or not true:
+        return None
+    return abs(recognised.weight / (true / reference) - 1.0)
 
 
 def evaluate_identification(

@@ -7,10 +7,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from sotseq.identification import IdentificationSettings, identify_stack
 from sotseq.identification import identify as identify_module
-from sotseq.identification import identify_stack
 from sotseq.identification.identify import NEEDED_RISE, _needed
 from sotseq.simulation.scenarios import generate
+
+# what these tests check is the strict-priority stack's, before any weighted QP is compared
+STRICT = IdentificationSettings(family="strict-priority")
 
 
 def test_needed_is_the_rise_of_the_regularisers_chi_over_its_scale() -> None:
@@ -30,9 +33,9 @@ def test_a_hand_the_regulariser_drags_is_left_out(monkeypatch: pytest.MonkeyPatc
     simulation = generate("pink-right-hand", seed=7, noise=1e-3)
     with monkeypatch.context() as patch:  # every task needed: the selection as it was
         patch.setattr(identify_module, "_needed", lambda ratio: 1.0)
-        before = identify_stack(simulation.motion)
+        before = identify_stack(simulation.motion, settings=STRICT)
     assert set(before.names) == _truth(simulation) | {"left_hand"}  # the case in question
-    stack = identify_stack(simulation.motion)
+    stack = identify_stack(simulation.motion, settings=STRICT)
     assert set(stack.names) == _truth(simulation)
     assert stack.confidence > 0.5
 
@@ -40,7 +43,7 @@ def test_a_hand_the_regulariser_drags_is_left_out(monkeypatch: pytest.MonkeyPatc
 @pytest.mark.parametrize(("scenario", "noise"), [("pink-right-hand", 1e-3), ("qp-both-hands", 0)])
 def test_needed_tasks_keep_the_stacks_confidence(scenario: str, noise: float) -> None:
     simulation = generate(scenario, seed=0, noise=noise)
-    stack = identify_stack(simulation.motion)
+    stack = identify_stack(simulation.motion, settings=STRICT)
     assert set(stack.names) == _truth(simulation)
     weakest = min(t.confidence for t in stack.tasks)
     assert stack.confidence == pytest.approx(np.clip(1.0 - stack.unexplained, 0, 1) * weakest)

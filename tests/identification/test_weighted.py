@@ -4,15 +4,18 @@ against hand-built references."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pinocchio as pin
 import pytest
 
 from sotseq.errors import IdentificationError
-from sotseq.identification import IdentificationSettings, prepare_identification
+from sotseq.identification import IdentificationSettings, identify_stack, prepare_identification
 from sotseq.identification.weighted import (
     _at_limits,
     _null_spaces,
+    _VariableProjection,
     identify_weighted,
     linear_error,
 )
@@ -65,15 +68,14 @@ def test_without_a_posture_reference_it_says_so(reach_motion, talos):
         identify_weighted(context, ["left_foot", "right_foot"])
 
 
-def _check_against_truth(
-    stack, motion, context, weight=0.2, gain=0.05, target=1e-3, angle=5e-3
-) -> None:
-    """The stack has the truth's tasks, weights relative to the regulariser's within
-    ``weight`` (None: not checked), gains within ``gain``, targets within ``target`` [m] (a
-    gaze: its direction from the head within ``angle`` [rad]; the regulariser's shows only
-    in free directions)."""
+def _check_against_truth(stack, motion, weight=0.2, gain=0.05, target=1e-3, angle=5e-3) -> None:
+    """The stack (a ``weighted-qp`` one) has the truth's tasks, weights relative to the
+    regulariser's within ``weight`` (None: not checked), gains within ``gain``, targets
+    within ``target`` [m] (a gaze: its direction from the head within ``angle`` [rad]; the
+    regulariser's shows only in free directions)."""
     assert motion.truth is not None
     truth = {t["name"]: t for t in motion.truth["segments"][0]["tasks"] if not t["held"]}
+    assert stack.family == "weighted-qp"
     assert set(stack.names) == set(truth)
     reference = truth["posture"]["weight"]
     for task in stack.tasks:
@@ -86,12 +88,15 @@ def _check_against_truth(
             assert task.weight == pytest.approx(relative, rel=weight), task.name
         true_target = np.array(expected["target"])
         if task.kind == "gaze":
-            origin = context.sweep.extras[task.name]["origin"][-1]
+            origin = stack.sweep.extras[task.name]["origin"][-1]
             found, true = task.target - origin, true_target - origin
             cosine = found @ true / (np.linalg.norm(found) * np.linalg.norm(true))
             assert np.arccos(min(cosine, 1.0)) < angle, task.name
         elif task.name != "posture":
             assert np.linalg.norm(task.target - true_target) < target, task.name
+
+
+WEIGHTED = IdentificationSettings(family="weighted-qp")
 
 
 @pytest.mark.slow
@@ -104,10 +109,9 @@ def _check_against_truth(
 @pytest.mark.parametrize("seed", range(2))
 def test_it_recovers_the_weighted_ik_that_made_a_motion(scenario, weight, seed):
     motion = generate(scenario, seed=seed).motion
-    context = prepare_identification(motion)
-    stack = identify_weighted(context, motion.contacts)
-    _check_against_truth(stack, motion, context, weight=weight)
-    assert stack.relative_residual < 0.05
+    stack = identify_stack(motion, settings=WEIGHTED)
+    _check_against_truth(stack, motion, weight=weight)
+    assert stack.unexplained < 0.05**2
 
 
 @pytest.mark.slow
@@ -115,17 +119,60 @@ def test_it_recovers_the_weighted_ik_that_made_a_motion(scenario, weight, seed):
 def test_it_recovers_pinks_hands_gaze_and_com_through_their_own_errors(noise):
     """pink, a QP per sample, four tasks of comparable weights, none achieved exactly: its
     position-only FrameTask error is the translation of a body-frame SE(3) log, its gaze a
-    3-D axis alignment; with and without joint noise."""
+    3-D axis alignment; with and without joint noise. The family is chosen, not forced."""
     motion = generate("pink-hands-gaze-com", seed=0, noise=noise).motion
-    context = prepare_identification(motion)
-    stack = identify_weighted(context, motion.contacts)
-    # noisy, the weights are 0.37 off (median, README): not checked; the gaze's gain is 9 %
-    # off, the CoM target 8 mm (the issue's bar: 1 cm)
+    stack = identify_stack(motion)
+    # noisy, the weights are undetermined (their spread is reported): not checked; the
+    # gaze's gain is 9 % off, the CoM target 8 mm (the issue's bar: 1 cm)
     if noise:
-        _check_against_truth(stack, motion, context, weight=None, gain=0.1, target=1e-2)
+        _check_against_truth(stack, motion, weight=None, gain=0.1, target=1e-2)
+        assert all(t.weight is not None for t in stack.tasks)
     else:
-        _check_against_truth(stack, motion, context, weight=0.25)
-    assert stack.task("right_hand").convention == "body-log6"
+        _check_against_truth(stack, motion, weight=0.25)
+    assert stack.task("right_hand").convention == "body-log"
+
+
+def test_the_misfits_jacobian_is_its_finite_difference() -> None:
+    """The variable projection's analytic Jacobian (Golub–Pereyra) against central
+    differences of its residual, on random positive-definite systems."""
+    rng = np.random.default_rng(3)
+    frames, k, coefficients, weights = 7, 5, 4, 3
+
+    def spd() -> np.ndarray:
+        a = rng.normal(size=(frames, k, k))
+        return np.einsum("tij,tkj->tik", a, a)
+
+    grams = np.array([0.3 * spd() for _ in range(weights)])
+    projection = _VariableProjection(
+        spd(), grams, rng.normal(size=(frames, k, coefficients)), rng.normal(size=(frames, k))
+    )
+    x = 0.5 * rng.normal(size=weights + 1)
+    analytic = projection.at(x).jacobian()
+    numeric = np.column_stack(
+        [
+            (projection.at(x + h).residual - projection.at(x - h).residual) / 2e-6
+            for h in 1e-6 * np.eye(weights + 1)
+        ]
+    )
+    np.testing.assert_allclose(analytic, numeric, atol=1e-8)
+
+
+def test_a_strict_stack_predicts_the_velocities_of_its_own_motion() -> None:
+    """The strict-priority prediction the families are compared on: on a motion of this
+    project's strict stack (noiseless), the recognised stack predicts the filtered joint
+    velocities to a small fraction of their norm, and an empty stack predicts nothing."""
+    from sotseq.identification.family import strict_prediction
+    from sotseq.identification.weighted import velocity_problem
+
+    motion = generate("reach-task", seed=0).motion
+    stack = identify_stack(motion)
+    context = prepare_identification(motion)
+    problem = velocity_problem(context, motion.contacts)
+    predicted = strict_prediction(problem, stack)
+    misfit = np.linalg.norm(problem.measured - predicted) / np.linalg.norm(problem.measured)
+    assert misfit < 0.05
+    empty = strict_prediction(problem, dataclasses.replace(stack, tasks=()))
+    assert np.all(empty == 0.0)
 
 
 def test_the_body_frame_error_is_that_of_pinocchios_log6() -> None:
