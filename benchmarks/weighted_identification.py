@@ -2,12 +2,15 @@
 weighted-IK scenarios.
 
 For each scenario and noise level, seeds 0…n−1: exact-set accuracy, median relative errors of
-the weights (relative to the posture regulariser's) and gains, median target error, and the
-time of the weighted identification over the strict-priority identification of the same
-motion (issue 13's bar: at most 2×), both on a context prepared once with the default
-settings (0.1 s velocity window). A gaze's target error is the angle [rad] between the
-directions from the head to the recognised and the true points (its distance is weakly
-determined), the others' a distance [m].
+the weights (relative to the posture regulariser's; those the stack reports, their count in
+brackets) and gains, median target error, and the time of the weighted identification over
+the strict-priority identification of the same window (issue 13's bar: at most 2×), both
+through ``identify_window`` on a context prepared once with the default settings (0.1 s
+velocity window), ``family="weighted-qp"`` against ``family="strict-priority"``. The
+weighted fit starts from the strict stack's tasks, so its time includes the strict
+identification. A gaze's target error is the angle [rad] between the directions from the
+head to the recognised and the true points (its distance is weakly determined), the others'
+a distance [m].
 
     python benchmarks/weighted_identification.py [--n 20] [--scenarios qp-right-hand ...]
 """
@@ -15,12 +18,12 @@ determined), the others' a distance [m].
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import time
 
 import numpy as np
 
 from sotseq.identification import identify_window, prepare_identification
-from sotseq.identification.weighted import identify_weighted
 from sotseq.simulation.scenarios import generate
 
 SCENARIOS = [
@@ -40,12 +43,16 @@ def measure(scenario: str, noise: float, seeds: range) -> dict[str, float]:
         assert motion.truth is not None
         truth = {t["name"]: t for t in motion.truth["segments"][0]["tasks"] if not t["held"]}
         context = prepare_identification(motion)
-        start = time.perf_counter()
-        stack = identify_weighted(context, motion.contacts)
-        weighted = time.perf_counter() - start
-        start = time.perf_counter()
-        identify_window(context, contacts=motion.contacts)
-        ratios.append(weighted / (time.perf_counter() - start))
+        timed = {}
+        for family in ("weighted-qp", "strict-priority"):
+            settings = dataclasses.replace(context.settings, family=family)
+            start = time.perf_counter()
+            timed[family] = identify_window(
+                dataclasses.replace(context, settings=settings), contacts=motion.contacts
+            )
+            timed[family + " s"] = time.perf_counter() - start
+        stack = timed["weighted-qp"]
+        ratios.append(timed["weighted-qp s"] / timed["strict-priority s"])
         exact.append(set(stack.names) == set(truth))
         reference = truth["posture"]["weight"]
         for task in stack.tasks:
@@ -53,8 +60,9 @@ def measure(scenario: str, noise: float, seeds: range) -> dict[str, float]:
                 continue
             expected = truth[task.name]
             gains.append(abs(task.gain / expected["gain"] - 1.0))
-            if task.name != "posture":
+            if task.name != "posture" and "weight" not in task.unidentifiable:
                 weights.append(abs(task.weight / (expected["weight"] / reference) - 1.0))
+            if task.name != "posture":
                 truth_target = np.array(expected["target"])
                 if task.kind == "gaze":
                     origin = context.sweep.extras[task.name]["origin"][-1]
@@ -65,6 +73,7 @@ def measure(scenario: str, noise: float, seeds: range) -> dict[str, float]:
     return {
         "exact": float(np.mean(exact)),
         "weight": median(weights),
+        "weights": len(weights),
         "gain": median(gains),
         "target": median(targets),
         "gaze": median(angles),
@@ -92,8 +101,9 @@ def main() -> None:
         for noise in args.noise:
             row = measure(scenario, noise, range(args.n))
             print(
-                f"| {scenario} | {noise:g} | {row['exact']:.2f} | {row['weight']:.2g} "
-                f"| {row['gain']:.2g} | {row['target']:.2g} | {row['gaze']:.2g} "
+                f"| {scenario} | {noise:g} | {row['exact']:.2f} "
+                f"| {row['weight']:.2g} ({row['weights']}) | {row['gain']:.2g} "
+                f"| {row['target']:.2g} | {row['gaze']:.2g} "
                 f"| {row['time']:.2f}× |"
             )
 

@@ -93,6 +93,11 @@ class IdentifyRequest(BaseModel):
     )
     window: float = Field(default=0.1, gt=0, le=2.0, description="velocity filter window [s]")
     noise_std: float | None = Field(default=None, ge=0, le=1.0, description="joint noise σ [rad]")
+    family: Literal["auto", "strict-priority", "weighted-qp"] = Field(
+        default="auto",
+        description="controller family: auto compares strict priority with a weighted QP "
+        "where the stack may be a soft controller's",
+    )
 
 
 class SegmentRequest(BaseModel):

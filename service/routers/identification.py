@@ -42,7 +42,9 @@ async def identify(
     motion, library = await off_loop(read, deadline, "reading the motion")
     estimate = identification_estimate(motion, library)
     check_memory(estimate, settings.max_request_bytes, "identifying this motion")
-    identification = IdentificationSettings(window=body.window, noise_std=body.noise_std)
+    identification = IdentificationSettings(
+        window=body.window, noise_std=body.noise_std, family=body.family
+    )
     stack = await compute.run(
         lambda: identify_stack(motion, library, settings=identification),
         deadline,

@@ -68,6 +68,7 @@ from sotseq.threads import single_blas_thread
 
 REFERENCE = "posture"  # the candidate whose weight the others are relative to
 STRIDE_SECONDS = 0.02  # [s] frames used: one per stride (the filtered q̇ has nothing faster)
+MAX_FRAMES = 500  # frames used at most (a 10 s window at the stride), whatever the window
 TARGET_ROUNDS = 6  # fits, each moving the targets a Jacobian depends on to where it put them
 TARGET_TOLERANCE = 1e-7  # [m] targets that moved less than this end the rounds
 TARGET_STEP = 0.02  # [m] a round moves a frame position's target by at most this…
@@ -206,9 +207,9 @@ def velocity_problem(
     stop: int | None = None,
     reference: str = REFERENCE,
 ) -> _Problem:
-    """The frames ``[start, stop)`` sampled every :data:`STRIDE_SECONDS`, the hard rows'
-    null spaces there and the measured velocity in them: what every fit of the window
-    shares.
+    """The frames ``[start, stop)`` sampled every :data:`STRIDE_SECONDS` (at most
+    :data:`MAX_FRAMES` of them), the hard rows' null spaces there and the measured velocity
+    in them: what every fit of the window shares.
 
     Raises:
         IdentificationError: the library has no ``reference`` candidate with a linear
@@ -228,13 +229,16 @@ def velocity_problem(
             f"[{first}, {last})"
         )
     stride = max(1, round(STRIDE_SECONDS / context.dt))
+    # a long window is sampled more sparsely: time and memory stay bounded
+    stride = max(stride, -(-(stop - start) // MAX_FRAMES))
     frames = np.arange(start, stop - 1, stride)
     null = _null_spaces(context, contacts, frames)
     measured = np.einsum("tvk,tv->tk", null, context.velocity.qdot[frames])
     # the velocity estimate's errors are correlated over its filter window, and independent
-    # from joint to joint: one sample per window and null-space direction
+    # from joint to joint: one sample per window (or sampled frame) and null-space direction
     windows = max(round((stop - start) / max(context.velocity.window, 1)), 2)
-    return _Problem(context, frames, null, measured, reference, windows * null.shape[2])
+    samples = min(windows, frames.size) * null.shape[2]
+    return _Problem(context, frames, null, measured, reference, samples)
 
 
 def _searched(task: Task, convention: str) -> bool:

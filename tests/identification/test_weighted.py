@@ -235,3 +235,17 @@ def test_a_gaze_error_is_linearised_in_its_target(convention: str) -> None:
         else batched_gaze_jacobian(target, origins, rotations, local)
     )
     np.testing.assert_allclose(jacobian, expected, atol=1e-12)
+
+
+def test_a_long_window_is_sampled_sparsely(reach_motion, monkeypatch) -> None:
+    """Time and memory stay bounded whatever the window: at most MAX_FRAMES frames, spread
+    over the whole window, and no more effective samples than frames."""
+    from sotseq.identification import weighted
+    from sotseq.identification.weighted import velocity_problem
+
+    monkeypatch.setattr(weighted, "MAX_FRAMES", 12)
+    context = prepare_identification(reach_motion, settings=CLEAN)
+    problem = velocity_problem(context, ["left_foot", "right_foot"])
+    assert problem.frames.size <= 12
+    assert problem.frames[-1] >= reach_motion.n_frames - 1 - reach_motion.n_frames // 12
+    assert problem.samples <= problem.frames.size * problem.null.shape[2]

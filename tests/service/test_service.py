@@ -77,6 +77,19 @@ def test_identify_matches_library(client, reach_motion, boxing, which):
         assert got["gain"] == pytest.approx(want["gain"], rel=1e-9)
 
 
+def test_identify_takes_the_family_and_says_it(client, reach_motion):
+    """The request may force a family; the answer names the one reported; an unknown one is
+    a 422 that names the choices."""
+    forced = client.post(
+        "/v1/identify", json={"motion": _body(reach_motion), "family": "strict-priority"}
+    )
+    assert forced.status_code == 200, forced.text
+    assert forced.json()["family"] == "strict-priority"
+    assert all(task["weight"] is None for task in forced.json()["tasks"])
+    unknown = client.post("/v1/identify", json={"motion": _body(reach_motion), "family": "soft"})
+    assert unknown.status_code == 422 and "weighted-qp" in unknown.text
+
+
 def test_identify_with_a_client_library_and_subset(client, reach_motion):
     library = client.get("/v1/robots/talos/candidates").json()
     names = ["right_hand", "left_foot", "right_foot"]  # contacts must be candidates too
