@@ -79,11 +79,16 @@ def weighted_family(
     stop: int,
     contacts: Sequence[str],
     forced: bool = False,
-) -> tuple[WeightedStack, bool]:
+) -> tuple[WeightedStack | None, bool]:
     """The weighted QP of frames ``[start, stop)`` and whether it explains the velocities
-    better than ``strict`` (always True when ``forced``: the settings ask for it)."""
+    better than ``strict`` (always True when ``forced``: the settings ask for it; None and
+    False when nothing moves in the contacts' null space)."""
     problem = velocity_problem(context, contacts, start, stop)
-    weighted = identify_weighted(context, contacts, start, stop, candidates=strict.names)
+    if not forced and not problem.moving:  # nothing for a weighted QP to predict
+        return None, False
+    weighted = identify_weighted(
+        context, contacts, start, stop, candidates=strict.names, problem=problem
+    )
     if forced:
         return weighted, True
     return weighted, bool(weighted.bic < strict_bic(problem, strict))

@@ -131,7 +131,7 @@ def identify_window(
     weighted, better = weighted_family(
         context, velocity_level, start, stop, contacts, forced=family == WEIGHTED_FAMILY
     )
-    if not better:
+    if weighted is None or not better:
         return chosen
     window = _Window(context, start, stop, "exponential", stack_continues)
     _, _, projector = _constraints(window, contacts, constraints)

@@ -162,6 +162,7 @@ def identify_weighted(
     stop: int | None = None,
     reference: str = REFERENCE,
     candidates: Sequence[str] | None = None,
+    problem: _Problem | None = None,
 ) -> WeightedStack:
     """The weighted IK behind frames ``[start, stop)`` of a prepared context.
 
@@ -171,10 +172,19 @@ def identify_weighted(
     elimination. Candidates whose error this module cannot write (orientations, poses) are
     left out.
 
+    ``problem``: the window's :func:`velocity_problem`, if already made.
+
     Raises:
-        IdentificationError: the library has no ``reference`` candidate with a linear error.
+        IdentificationError: the library has no ``reference`` candidate with a linear error,
+            or nothing moves in the contacts' null space.
     """
-    problem = velocity_problem(context, contacts, start, stop, reference)
+    if problem is None:
+        problem = velocity_problem(context, contacts, start, stop, reference)
+    if not problem.moving:
+        raise IdentificationError(
+            "nothing moves in the null space of the contacts and of the joints at a limit: "
+            "there is no velocity for a weighted QP to explain"
+        )
     library = context.library
     fittable = [
         n
@@ -507,6 +517,11 @@ class _Problem:
         self.reference = _Error.of(context, reference, frames, "world", "")
         self.scale = float(np.linalg.norm(measured))
         self.samples = samples  # effective samples of the BIC
+
+    @property
+    def moving(self) -> bool:
+        """Whether any velocity is left to fit in the hard rows' null space."""
+        return self.null.shape[2] > 0 and self.scale > 0
 
     def moves(self, error: _Error) -> bool:
         """Whether a candidate moves in the hard rows' null space at all (a feature the

@@ -249,3 +249,12 @@ def test_a_long_window_is_sampled_sparsely(reach_motion, monkeypatch) -> None:
     assert problem.frames.size <= 12
     assert problem.frames[-1] >= reach_motion.n_frames - 1 - reach_motion.n_frames // 12
     assert problem.samples <= problem.frames.size * problem.null.shape[2]
+
+
+def test_a_still_motion_has_nothing_to_explain(talos) -> None:
+    """No velocity in the contacts' null space: a clear error, not a fit of zeros."""
+    q = np.tile(talos.reference_posture, (80, 1))
+    motion = make_motion(talos, q, dt=0.005, contacts=["left_foot", "right_foot"])
+    context = prepare_identification(motion, settings=CLEAN)
+    with pytest.raises(IdentificationError, match="nothing moves"):
+        identify_weighted(context, ["left_foot", "right_foot"])
