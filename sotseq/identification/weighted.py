@@ -618,7 +618,10 @@ class _Problem:
         """The fit as a :class:`WeightedStack`, each task with the BIC's rise without it and
         its weight's spread."""
         context, bic = self.context, _bic(fit, self.samples)
-        spreads = _weight_spreads(fit, self.samples)
+        # a model is a model: its misfit is never taken below the identification's model
+        # tolerance of the motion (noiseless, the filtered velocity's bias is no white noise)
+        floor = (context.settings.model_tolerance * self.scale) ** 2
+        spreads = _weight_spreads(fit, self.samples, floor)
         tasks = []
         for i, (name, error) in enumerate(fit.errors.items()):
             a, *b = fit.block(i)
@@ -657,18 +660,18 @@ class _Problem:
         )
 
 
-def _weight_spreads(fit: _Fit, samples: int) -> np.ndarray:
+def _weight_spreads(fit: _Fit, samples: int, floor: float = 0.0) -> np.ndarray:
     """The standard deviations of the log-weights ``(n,)``: the diagonal of
-    (RSS / n_eff) (JᵀJ)⁺, J the misfit's Jacobian in log(w, δ). The frames' residuals are
-    correlated within a filter window, so the information counts the effective samples: m
-    residuals in n_eff groups give σ² = RSS/m per residual and JᵀJ/(m/n_eff) of information.
-    A weight the misfit does not see (J's column ≈ 0) has an infinite spread."""
+    (max(RSS, floor) / n_eff) (JᵀJ)⁺, J the misfit's Jacobian in log(w, δ). The frames'
+    residuals are correlated within a filter window, so the information counts the effective
+    samples: m residuals in n_eff groups give σ² = RSS/m per residual and JᵀJ/(m/n_eff) of
+    information. A weight the misfit does not see (J's column ≈ 0) has an infinite spread."""
     jacobian = fit.jacobian
     information = jacobian.T @ jacobian
     scale = np.sqrt(np.maximum(np.diag(information), 1e-300))
     normalised = information / np.outer(scale, scale)
     covariance = np.linalg.pinv(normalised, rcond=1e-10, hermitian=True) / np.outer(scale, scale)
-    variance = np.diag(covariance) * fit.rss / max(samples, 1)
+    variance = np.diag(covariance) * max(fit.rss, floor) / max(samples, 1)
     spreads = np.sqrt(np.maximum(variance, 0.0))
     spreads[np.diag(information) <= 1e-300] = np.inf
     return spreads[: len(fit.weights)]
