@@ -31,7 +31,7 @@ import numpy as np
 
 from sotseq.identification.context import FAMILIES, IdentificationContext
 from sotseq.identification.plausibility import implausible
-from sotseq.identification.projector import _projector_update
+from sotseq.identification.projector import _norms_after
 from sotseq.identification.stack import RecognisedTask, Stack
 from sotseq.identification.weighted import (
     REFERENCE,
@@ -45,12 +45,13 @@ from sotseq.identification.weighted import (
     linear_error,
     velocity_problem,
 )
-from sotseq.identification.window import task_frames, window_root
+from sotseq.identification.window import _Window, task_frames, window_root
 from sotseq.simulation.controller import SINGULAR_THRESHOLD
 from sotseq.tasks import FramePositionTask, GazeTask
 
 STRICT_FAMILY, WEIGHTED_FAMILY = FAMILIES[1:]
 DOUBTFUL = 0.5  # a stack less confident than this is as likely wrong as right
+SURE = 0.9  # a stack this confident is exact nine times in ten (issue 13's bar)
 STRONG_EVIDENCE = 10.0  # a BIC rise of this without a task: very strong evidence (Kass–Raftery)
 
 
@@ -165,11 +166,7 @@ def _strict_error(problem: _Problem, task: RecognisedTask) -> tuple[np.ndarray, 
 
 
 def weighted_stack(
-    context: IdentificationContext,
-    strict: Stack,
-    weighted: WeightedStack,
-    window,
-    projector: np.ndarray,
+    strict: Stack, weighted: WeightedStack, window: _Window, projector: np.ndarray
 ) -> Stack:
     """``weighted`` as a :class:`Stack` of family ``weighted-qp`` over the window of
     ``strict`` (its constraints, held joints and times kept): tasks in decreasing weight, the
@@ -179,9 +176,12 @@ def weighted_stack(
     reference, *others = weighted.tasks
     ordered = [*sorted(others, key=lambda t: -t.weight), reference]
     unexplained = float(weighted.relative_residual**2)
-    recognised = [_recognised(context, task, i, weighted, window) for i, task in enumerate(ordered)]
+    recognised = [_recognised(task, i, weighted, window) for i, task in enumerate(ordered)]
     weakest = min((t.confidence for t in recognised), default=1.0)
-    norms, ratios = _projected(window, strict, projector, [t.name for t in ordered])
+    jacobians = [window.jacobian(t.name) for t in ordered]
+    norms = _norms_after(projector, jacobians, window.qdot, window.settings.rcond)
+    energy = np.array([np.sum(n * n) for n in norms])
+    ratios = energy / max(float(energy[0]), 1e-300)
     return Stack(
         robot=strict.robot,
         tasks=tuple(recognised),
@@ -193,7 +193,8 @@ def weighted_stack(
         noise_std=strict.noise_std,
         t_start=strict.t_start,
         t_end=strict.t_end,
-        projected_norms=norms,
+        # before any projection as the strict stack has it, then after the constraints…
+        projected_norms=np.array([strict.projected_norms[0], *norms]),
         times=strict.times,
         projection_times=strict.projection_times,
         near_misses=(),
@@ -204,30 +205,12 @@ def weighted_stack(
     )
 
 
-def _projected(
-    window, strict: Stack, projector: np.ndarray, names: list[str]
-) -> tuple[np.ndarray, np.ndarray]:
-    """‖P q̇‖(t) before any projection, after the constraints (``projector``, the strict
-    stack's) and after each task in turn, and the remaining-energy ratios, as the strict
-    stack reports them."""
-    before, constrained = strict.projected_norms[0], strict.projected_norms[1]
-    norms = [before, constrained]
-    for name in names:
-        projector = _projector_update(projector, window.jacobian(name), window.settings.rcond)
-        norms.append(np.linalg.norm((projector @ window.qdot[..., None])[..., 0], axis=1))
-    energy = np.array([np.sum(n * n) for n in norms[1:]])
-    return np.array(norms), energy / max(float(energy[0]), 1e-300)
-
-
 def _recognised(
-    context: IdentificationContext,
-    task: WeightedTask,
-    priority: int,
-    weighted: WeightedStack,
-    window,
+    task: WeightedTask, priority: int, weighted: WeightedStack, window: _Window
 ) -> RecognisedTask:
     """A weighted task as a recognised one (``residual_rms``: the stack's velocity misfit
     [rad/s]; ``explained``: what the fit loses without it)."""
+    context = window.context
     unexplained, residual_rms = weighted.relative_residual**2, weighted.residual_rms
     candidate = context.library[task.name]
     origin = direction = None

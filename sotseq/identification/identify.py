@@ -47,6 +47,7 @@ from sotseq.identification.context import (
 )
 from sotseq.identification.family import (
     STRICT_FAMILY,
+    SURE,
     WEIGHTED_FAMILY,
     soft,
     weighted_family,
@@ -58,7 +59,11 @@ from sotseq.identification.limits import (
     limited_joint_names,
     widened,
 )
-from sotseq.identification.projector import _constraint_projector, _projector_update
+from sotseq.identification.projector import (
+    _constraint_projector,
+    _norms_after,
+    _projector_update,
+)
 from sotseq.identification.regulariser import _posture_regulariser
 from sotseq.identification.selection import _select_tasks, _Selection, _start_selection
 from sotseq.identification.stack import HeldConstraint, Stack
@@ -70,7 +75,6 @@ from sotseq.threads import single_blas_thread
 MIN_FRAMES = 10  # fewer frames cannot show a decay, whatever the filter
 EXPLAINED_ENOUGH = 0.05  # an exponential stack leaving less of the motion than this is kept
 FIT_SHARE_FLOOR = 0.5  # a stack whose tasks fit worse than this explains nothing
-SURE = 0.9  # a stack this confident is exact nine times in ten (issue 13's bar)
 
 
 @single_blas_thread
@@ -134,8 +138,8 @@ def identify_window(
     if weighted is None or not better:
         return chosen
     window = _Window(context, start, stop, "exponential", stack_continues)
-    _, _, projector = _constraints(window, contacts, constraints)
-    found = weighted_stack(context, velocity_level, weighted, window, projector)
+    _, projector = _constraint_projection(window, velocity_level.constraints)
+    found = weighted_stack(velocity_level, weighted, window, projector)
     # a stack of another model (second-order, minimum-jerk) is not on the velocities' scale:
     # it stays unless the weighted QP is sure (SURE) and surer
     sure = found.confidence >= SURE and found.confidence > chosen.confidence
@@ -255,6 +259,15 @@ def _constraints(
     (:mod:`sotseq.identification.limits`); and the projector P_c ``(T', nv, nv)`` onto the
     null space of all of them (a joint's row only on the frames it sits at its limit)."""
     held = _held_constraints(window, contacts, constraints)
+    limited, projector = _constraint_projection(window, held)
+    return held, limited, projector
+
+
+def _constraint_projection(
+    window: _Window, held: Sequence[HeldConstraint]
+) -> tuple[dict[str, float], np.ndarray]:
+    """The joints held at a limit with their shares, and the projector P_c onto the null
+    space of ``held`` and of them (:func:`_constraints`, the held features already found)."""
     n_frames, nv = window.qdot.shape
     jacobians = [window.jacobian(c.name) for c in held]
     robot = window.context.robot
@@ -264,7 +277,7 @@ def _constraints(
         jacobians.append(rows)
     names = limited_joint_names(robot, indices)
     limited = {name: float(np.mean(at[:, i])) for name, i in zip(names, indices, strict=True)}
-    return held, limited, _constraint_projector(jacobians, n_frames, nv, window.settings.rcond)
+    return limited, _constraint_projector(jacobians, n_frames, nv, window.settings.rcond)
 
 
 def _limits_on_coarse_frames(window: _Window) -> np.ndarray:
@@ -403,9 +416,6 @@ def projected_motion_norms(
     context.library.check([*contacts, *tasks])
     window = _Window(context, *context.span, "exponential")
     _, _, projector = _constraints(window, contacts, ())
-    norms = [np.linalg.norm((projector @ window.qdot[..., None])[..., 0], axis=1)]
-    for name in tasks:
-        jacobian = window.jacobian(name)
-        projector = _projector_update(projector, jacobian, context.settings.rcond)
-        norms.append(np.linalg.norm((projector @ window.qdot[..., None])[..., 0], axis=1))
+    jacobians = [window.jacobian(name) for name in tasks]
+    norms = _norms_after(projector, jacobians, window.qdot, context.settings.rcond)
     return window.coarse_times, np.array(norms)

@@ -86,3 +86,15 @@ def _projected_out(inner: np.ndarray, projector: np.ndarray) -> bool:
     den = np.linalg.norm(inner, axis=(-2, -1))
     mask = den > 1e-12
     return bool(mask.any() and np.mean(num[mask] / den[mask]) < 1e-3)
+
+
+def _norms_after(
+    projector: np.ndarray, jacobians: Sequence[np.ndarray], qdot: np.ndarray, rcond: float
+) -> list[np.ndarray]:
+    """‖P q̇‖(t) ``(T,)`` under ``projector``, then after projecting out each Jacobian in
+    turn: ``len(jacobians) + 1`` curves (paper Figs. 3 and 7)."""
+    norms = [np.linalg.norm((projector @ qdot[..., None])[..., 0], axis=1)]
+    for jacobian in jacobians:
+        projector = _projector_update(projector, jacobian, rcond)
+        norms.append(np.linalg.norm((projector @ qdot[..., None])[..., 0], axis=1))
+    return norms

@@ -595,7 +595,7 @@ class _Problem:
             float(values[-1]),
             coefficients,
             float(residual @ residual),
-            state.jacobian(),
+            result.jac,  # least squares' own, at its solution (∂r/∂step = ∂r/∂log)
         )
 
     def _terms(self, error: _Error) -> tuple[np.ndarray, np.ndarray]:
