@@ -9,7 +9,8 @@ least-squares solve over the window fits it:
 
 - first order (velocity-resolved): Q S q̇ = −λ Q S q + Q (λ q_ref) (:func:`_posture_regulariser`);
 - second order (acceleration-resolved): Q S q̈ = −kp Q S q − kd Q S q̇ + Q (kp q_ref)
-  (:func:`_second_order_regulariser`),
+  (:func:`_second_order_regulariser`), or a damping of every velocity coordinate,
+  P q̈ = −kd P q̇ (:func:`_null_space_damping`), whichever fits better,
 
 with S the posture Jacobian, P the current null-space projector and Q = SP(SP)⁺. The fit's
 residual is judged against the same projection of the noise draws, like any candidate's
@@ -62,7 +63,15 @@ def _posture_regulariser(
     values = window.context.sweep.features[name][window.coarse_rows]  # (T, m)
     range_ = _free_joint_projector(projector, joints, settings.rcond)  # Q (T, m, m)
     if window.model.name == "second-order":
-        return _second_order_regulariser(window, range_, joints, values, noise)
+        fits = (
+            _second_order_regulariser(window, range_, joints, values, noise),
+            _null_space_damping(window, projector, values, noise),
+        )
+        return min(
+            (f for f in fits if f is not None),
+            key=lambda f: f.details["velocity_chi"],
+            default=None,
+        )
     observed = (range_ @ window.qdot[:, joints, None])[..., 0]  # (T, m)
     m = observed.shape[1]
     design = np.concatenate([-(range_ @ values[..., None]), range_], axis=-1)  # (T, m, 1 + m)
@@ -143,6 +152,33 @@ def _second_order_regulariser(
     return _regulariser_fit(
         window, observed, design @ coefficients, shown_noise, kd, target, values[0],
         coefficients, {"kp": kp, "kd": kd},
+    )  # fmt: skip
+
+
+def _null_space_damping(
+    window: _Window, projector: np.ndarray, values: np.ndarray, noise: np.ndarray
+) -> TaskFit | None:
+    """Damping of every velocity coordinate, the floating base's included, as a stack's last
+    level (q̈ = −kd q̇ with the identity as its Jacobian): P q̈ = −kd P q̇ with P the
+    null-space projector ``(T', nv, nv)``, one coefficient. A posture law over the actuated
+    joints alone (:func:`_second_order_regulariser`) cannot state it: its projector Q weighs
+    the free directions without the root's share of each (χ ≈ 40 on noiseless pd-reach, 2.6
+    for this law). Its reference is the last posture (kp = 0: it has none)."""
+    dt = window.dt
+    observed = (projector @ np.gradient(window.qdot, dt, axis=0)[..., None])[..., 0]
+    speed = (projector @ window.qdot[..., None])[..., 0]  # (T', nv)
+    if not (np.all(np.isfinite(observed)) and np.all(np.isfinite(speed))):
+        return None
+    energy = float(np.sum(speed * speed))
+    if not energy > 0:
+        return None
+    kd = float(-np.sum(speed * observed) / energy)
+    if not kd > 0:
+        return None
+    shown_noise = projector @ np.gradient(noise, dt, axis=0)  # (T', nv, draws)
+    return _regulariser_fit(
+        window, observed, -kd * speed, shown_noise, kd, values[-1], values[0],
+        np.array([kd]), {"kp": 0.0, "kd": kd, "all_coordinates": 1.0},
     )  # fmt: skip
 
 

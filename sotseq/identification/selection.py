@@ -33,6 +33,7 @@ the right hand, only the controlled one leaves motion.
 
 from __future__ import annotations
 
+import copy
 import logging
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -482,7 +483,65 @@ def _select_tasks(state: _Selection) -> None:
             best = _choose(acceptable, library, state.selected)
         else:
             best = _choose_effector(acceptable, library, state.window)
+        _push_or_regulariser(state, best, acceptable, round_)
+
+
+def _push_or_regulariser(
+    state: _Selection, best: _Candidate, acceptable: list[_Candidate], round_: list[_Candidate]
+) -> None:
+    """Push the round's choice, unless it would end the stack while a posture regulariser
+    fits the same round and the motion it leaves still stands out of the noise
+    (:func:`_out_of_noise`: the stop came from the relative threshold): then the regulariser
+    is pushed instead. Both would be the stack's last level; the regulariser's one law
+    explains every direction still free, the task its own few, leaving motion that is no
+    noise unexplained. A null-space damping makes every feature it moves decay smoothly: a
+    second-order fit of the torso beat the damping's χ on noiseless pd-reach (1.3 against
+    2.6) and left 0.3 % of the motion, far above the noise. Where the task leaves only
+    noise (a strict stack's last task), it stays: a regulariser with a reference per joint
+    fits noise as well. A task chosen before a later round is unaffected."""
+    regulariser = next(
+        (c for c in acceptable if c is not best and c.fit.model == "posture-regulariser"),
+        None,
+    )
+    if regulariser is None:
         _push(state, best, round_)
+        return
+    before = _snapshot(state)
+    _push(state, best, round_)
+    if _should_stop(state) and _out_of_noise(state):
+        _restore(state, before)
+        _push(state, regulariser, round_)
+
+
+def _out_of_noise(state: _Selection) -> bool:
+    """Whether the motion left still stands out of the noise, S(P q̇) > ``noise_factor`` ·
+    maxₖ S(P ε̇ₖ): the stop test then held by the relative threshold alone."""
+    floor = _noise_floor(state.remaining_noise, state.window.dt)
+    return state.significance > state.window.settings.noise_factor * floor
+
+
+def _snapshot(state: _Selection) -> dict[str, object]:
+    """What :func:`_push` changes: arrays are replaced, never written to; the containers
+    are copied."""
+    fields = {f: getattr(state, f) for f in _PUSHED_ARRAYS}
+    containers = {f: copy.copy(getattr(state, f)) for f in _PUSHED_CONTAINERS}
+    return {**fields, **containers}
+
+
+def _restore(state: _Selection, snapshot: dict[str, object]) -> None:
+    for name, value in snapshot.items():
+        setattr(state, name, value)
+
+
+_PUSHED_ARRAYS = (
+    "projector",
+    "remaining",
+    "remaining_noise",
+    "shown",
+    "shown_floor",
+    "significance",
+)
+_PUSHED_CONTAINERS = ("selected", "explained", "alternatives", "norms", "ratios", "taken")
 
 
 def _choose_effector(

@@ -180,6 +180,9 @@ def compare(
         if model == "second-order" and recognised.model == model:
             for key in ("kp", "kd"):
                 gains.append(abs(recognised.parameters[key] / expected[key] - 1.0))
+        elif expected.get("model") == "regulariser" and "kd" in recognised.parameters:
+            # a second-order stack's damping (k_p = 0): its k_d is the gain to recover
+            gains.append(abs(recognised.parameters["kd"] / expected["kd"] - 1.0))
         elif recognised.model == model and expected["gain"] > 0:
             gains.append(abs(recognised.gain / expected["gain"] - 1.0))
         weight = _weight_error(recognised, expected, tasks)

@@ -159,14 +159,17 @@ def test_minimum_jerk_reach_recognised_with_its_timing(seed):
 
 
 @pytest.mark.slow
-def test_second_order_stack_hands_and_gains():
+@pytest.mark.parametrize("noise", [0.0, 1e-3])
+def test_second_order_stack_hands_and_gains(noise: float):
     """A PD stack: both hands recognised first, by the second-order model, kp and kd within
-    10 %; then its null-space damping, as a second-order posture regulariser, and nothing
-    else (seed 0 used to add the torso orientation before it)."""
+    10 %; then its null-space damping, q̈ = −10 q̇ over every velocity coordinate, as a
+    second-order regulariser of all coordinates (kp = 0), and nothing else. Noiseless, a
+    second-order fit of the torso used to end the stack instead (the damping makes every
+    feature decay smoothly), and a posture law over the actuated joints alone did not fit."""
     from sotseq.identification.identify import identify_stack
     from sotseq.simulation.scenarios import generate
 
-    motion = generate("pd-reach", seed=0, noise=1e-3).motion
+    motion = generate("pd-reach", seed=0, noise=noise).motion
     truth = {t["name"]: t for t in motion.truth["segments"][0]["tasks"] if not t["held"]}
     stack = identify_stack(motion)
     assert set(stack.names[:2]) == {"right_hand", "left_hand"}
@@ -177,9 +180,9 @@ def test_second_order_stack_hands_and_gains():
     assert stack.names[2:] == ["posture"]
     damping = stack.task("posture")
     assert damping.model == "posture-regulariser"
-    # q̈ = −10 q̇ in the null space; the noisy velocity regressor biases kd low (README)
-    assert 5.0 < damping.parameters["kd"] < 11.0
-    assert damping.parameters["kp"] < 0.3 * damping.parameters["kd"] ** 2  # overdamped
+    assert damping.parameters["all_coordinates"] == 1.0 and damping.parameters["kp"] == 0.0
+    # the noisy velocity regressor biases kd low (errors in variables)
+    assert damping.parameters["kd"] == pytest.approx(10.0, rel=0.03 if noise == 0 else 0.1)
 
 
 def test_only_parts_of_one_feature_replace_each_other(talos):
