@@ -172,12 +172,15 @@ def weighted_stack(
     ``strict`` (its constraints, held joints and times kept): tasks in decreasing weight, the
     regulariser last; ``unexplained`` the share of the velocities' energy left
     (relative residual²); each task's confidence min(evidence / :data:`STRONG_EVIDENCE`, 1),
-    the stack's (1 − unexplained) times the weakest task's."""
+    the stack's (1 − unexplained) times the weakest task's — or, if lower, the same measure
+    of the margin by which the closest candidate was left out (``weighted.rival_margin``): a
+    set is no surer than its closest call either way."""
     reference, *others = weighted.tasks
     ordered = [*sorted(others, key=lambda t: -t.weight), reference]
     unexplained = float(weighted.relative_residual**2)
     recognised = [_recognised(task, i, weighted, window) for i, task in enumerate(ordered)]
     weakest = min((t.confidence for t in recognised), default=1.0)
+    weakest = min(weakest, max(weighted.rival_margin, 0.0) / STRONG_EVIDENCE)
     jacobians = [window.jacobian(t.name) for t in ordered]
     norms = _norms_after(projector, jacobians, window.qdot, window.settings.rcond)
     energy = np.array([np.sum(n * n) for n in norms])

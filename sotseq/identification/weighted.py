@@ -47,7 +47,7 @@ the strict-priority identifier (:mod:`sotseq.identification.identify`) stays the
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import pinocchio as pin
@@ -130,7 +130,9 @@ class WeightedStack:
     """The weighted IK recognised in a window: its tasks (the reference included), the
     damping δ / w_reference, the velocity misfit left over the measured velocity's norm (in
     the hard rows' null space), its RMS [rad/s] and the fit's Bayesian information criterion
-    (:func:`_bic`)."""
+    (:func:`_bic`); ``rival``, the candidate left out by the smallest margin, and that margin
+    ``rival_margin``: how much the BIC rose when it was tried in the last round of forward
+    selection, or fell when backward elimination dropped it (inf when none was)."""
 
     robot: str
     tasks: tuple[WeightedTask, ...]
@@ -140,6 +142,8 @@ class WeightedStack:
     t_end: float
     bic: float = float("nan")
     residual_rms: float = float("nan")
+    rival: str | None = None
+    rival_margin: float = float("inf")
 
     @property
     def names(self) -> list[str]:
@@ -206,8 +210,14 @@ def identify_weighted(
         start_set = {n: e for n, e in errors.items() if n in first}
         fits[frame, gaze] = (problem.fit(start_set, dict.fromkeys(start_set, START_WEIGHT)), errors)
     best, pool = min(fits.values(), key=lambda fit_pool: fit_pool[0].rss)
-    chosen = _eliminate(problem, _grow(problem, best, pool))
-    return problem.stack(problem.fit(chosen.errors, chosen.weights, chosen.damping))
+    grown, left_out = _grow(problem, best, pool)
+    chosen, dropped = _eliminate(problem, grown)
+    rivals = {n: m for n, m in {**left_out, **dropped}.items() if n not in chosen.errors}
+    rival = min(rivals, key=rivals.__getitem__, default=None)
+    stack = problem.stack(problem.fit(chosen.errors, chosen.weights, chosen.damping))
+    if rival is None:
+        return stack
+    return replace(stack, rival=rival, rival_margin=float(rivals[rival]))
 
 
 def velocity_problem(
@@ -677,12 +687,13 @@ def _weight_spreads(fit: _Fit, samples: int, floor: float = 0.0) -> np.ndarray:
     return spreads[: len(fit.weights)]
 
 
-def _grow(problem: _Problem, fit: _Fit, pool: dict[str, _Error]) -> _Fit:
+def _grow(problem: _Problem, fit: _Fit, pool: dict[str, _Error]) -> tuple[_Fit, dict[str, float]]:
     """Forward selection from ``fit``: while one does, add the candidate of ``pool`` whose
     addition (from :data:`START_WEIGHT`, the others' weights kept) lowers the BIC most. A
     candidate that is part of a chosen one's feature, or contains it (the CoM and its
     horizontal part, a frame's position and pose), replaces it rather than joins it: one
-    feature has one weight and gain."""
+    feature has one weight and gain. Returns the fit and, of each candidate the last round
+    tried, how much it raised the BIC (the margin by which it was left out)."""
     library = problem.context.library
     while True:
         trials = {}
@@ -699,19 +710,23 @@ def _grow(problem: _Problem, fit: _Fit, pool: dict[str, _Error]) -> _Fit:
             }
             trials[name] = problem.fit({**kept, name: error}, weights, fit.damping)
         if not trials:
-            return fit
-        best = min(trials, key=lambda n: _bic(trials[n], problem.samples))
-        if _bic(trials[best], problem.samples) >= _bic(fit, problem.samples):
-            return fit
+            return fit, {}
+        bics = {n: _bic(trial, problem.samples) for n, trial in trials.items()}
+        best = min(bics, key=bics.__getitem__)
+        current = _bic(fit, problem.samples)
+        if bics[best] >= current:
+            return fit, {n: b - current for n, b in bics.items()}
         fit = trials[best]
 
 
-def _eliminate(problem: _Problem, fit: _Fit) -> _Fit:
+def _eliminate(problem: _Problem, fit: _Fit) -> tuple[_Fit, dict[str, float]]:
     """Backward elimination from every candidate. While any is, drop the one whose gain is
     the most negative or whose weight the furthest below the regulariser's (1: every task of
     the IK weighs more); then, while one does, the one whose removal lowers the BIC most.
-    The BIC counts the problem's effective samples (:func:`velocity_problem`)."""
+    The BIC counts the problem's effective samples (:func:`velocity_problem`). Returns the
+    fit and, of each task dropped for the BIC, how much its removal lowered it."""
     samples = problem.samples
+    dropped: dict[str, float] = {}
     while fit.errors:
         gains = fit.gains()
         signs = {n: min(fit.weights[n] - 1.0, gains[n]) for n in fit.errors}
@@ -721,10 +736,12 @@ def _eliminate(problem: _Problem, fit: _Fit) -> _Fit:
             continue
         trials = {name: _without(problem, fit, name) for name in fit.errors}
         best = min(trials, key=lambda n: _bic(trials[n], samples))
-        if _bic(trials[best], samples) >= _bic(fit, samples):
+        fall = _bic(fit, samples) - _bic(trials[best], samples)
+        if fall <= 0:
             break
+        dropped[best] = fall
         fit = trials[best]
-    return fit
+    return fit, dropped
 
 
 def _without(problem: _Problem, fit: _Fit, name: str) -> _Fit:

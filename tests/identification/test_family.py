@@ -89,3 +89,22 @@ def test_an_undetermined_weight_is_written_null() -> None:
         assert written[task.name]["weight"] is None
         assert "factor" in written[task.name]["unidentifiable"]["weight"]
         assert np.isfinite(task.weight)  # the fit's number stays in the library object
+
+
+@pytest.mark.slow
+def test_a_close_call_on_a_left_out_candidate_makes_the_set_doubtful() -> None:
+    """Noisy pink hands + gaze + CoM, seed 6: forward selection takes the horizontal CoM,
+    and backward elimination drops it by a BIC margin of ≈ 3.5 (the CoM task is the truth).
+    A set is no surer than its closest call either way: a set without the CoM is doubtful
+    (< 0.5). The weighted fit names the candidate left out by the smallest margin."""
+    from sotseq.identification.context import prepare_identification
+    from sotseq.identification.weighted import identify_weighted
+
+    motion = generate("pink-hands-gaze-com", seed=6, noise=1e-3).motion
+    stack = identify_stack(motion)
+    assert stack.family == "weighted-qp"
+    if not {"com", "com_xy"} & set(stack.names):
+        assert stack.confidence < 0.5
+    weighted = identify_weighted(prepare_identification(motion), motion.contacts)
+    assert weighted.rival is not None and weighted.rival not in weighted.names
+    assert 0.0 <= weighted.rival_margin < np.inf
