@@ -50,7 +50,6 @@ from sotseq.simulation.controller import SINGULAR_THRESHOLD
 from sotseq.tasks import FramePositionTask, GazeTask
 
 STRICT_FAMILY, WEIGHTED_FAMILY = FAMILIES[1:]
-DOUBTFUL = 0.5  # a stack less confident than this is as likely wrong as right
 SURE = 0.9  # a stack this confident is exact nine times in ten (issue 13's bar)
 STRONG_EVIDENCE = 10.0  # a BIC rise of this without a task: very strong evidence (Kass–Raftery)
 
@@ -59,9 +58,11 @@ def soft(stack: Stack, chosen: Stack, context: IdentificationContext) -> bool:
     """Whether the velocity-level strict ``stack`` is one a weighted QP may have left: its
     tasks exponential, the library with the weights' reference (the posture, with a linear
     error), and the stack ending with the posture regulariser — or the stack chosen for the
-    window (``chosen``, perhaps of another model) doubtful (confidence below
-    :data:`DOUBTFUL`): a regulariser too weak to be selected leaves a weighted QP's tasks
-    looking like a strict stack's, with side effects that no strict stack fits."""
+    window (``chosen``, perhaps of another model) not sure (confidence below :data:`SURE`):
+    a regulariser too weak to be selected leaves a weighted QP's tasks looking like a strict
+    stack's, with side effects that no strict stack fits, or motion that none explains (a
+    strict stack of the weighted IK's four tasks left 29 % of noiseless `qp-hands-gaze-com`
+    seed 7 unexplained, at confidence 0.71)."""
     library = context.library
     if not stack.tasks or REFERENCE not in library.names:
         return False
@@ -70,7 +71,7 @@ def soft(stack: Stack, chosen: Stack, context: IdentificationContext) -> bool:
     if not all(t.model in ("exponential", "posture-regulariser") for t in stack.tasks):
         return False
     regularised = stack.tasks[-1].name == REFERENCE and len(stack.tasks) > 1
-    return regularised or chosen.confidence < DOUBTFUL
+    return regularised or chosen.confidence < SURE
 
 
 def weighted_family(

@@ -108,3 +108,17 @@ def test_a_close_call_on_a_left_out_candidate_makes_the_set_doubtful() -> None:
     weighted = identify_weighted(prepare_identification(motion), motion.contacts)
     assert weighted.rival is not None and weighted.rival not in weighted.names
     assert 0.0 <= weighted.rival_margin < np.inf
+
+
+@pytest.mark.slow
+def test_a_strict_stack_that_is_not_sure_is_tried_as_a_weighted_qp() -> None:
+    """Noiseless weighted-IK hands + gaze + com_xy, seed 7: its velocity-level strict stack
+    (the four tasks, no regulariser) leaves 29 % of the motion unexplained, at confidence
+    0.71 — not sure, so the weighted QP is fitted too, and gives the exact set with the
+    regulariser."""
+    motion = generate("qp-hands-gaze-com", seed=7).motion
+    strict = identify_stack(motion, settings=IdentificationSettings(family="strict-priority"))
+    assert strict.confidence < 0.9 and "posture" not in strict.names
+    stack = identify_stack(motion)
+    assert stack.family == "weighted-qp"
+    assert set(stack.names) == set(_truth(motion))
