@@ -45,6 +45,7 @@ from sotseq.identification import (
     stack_to_json,
 )
 from sotseq.identification.context import FAMILIES
+from sotseq.identification.family import STRICT_FAMILY
 from sotseq.identification.replay import replay_stack
 from sotseq.io.motion_files import read_motion, write_motion
 from sotseq.motion import Motion
@@ -165,7 +166,7 @@ MAX_LIMITED_SHOWN = 4  # joints at a limit printed (Romeo's 24 locked fingers si
 
 def _print_stack(stack: Stack) -> None:
     window = f"{stack.t_start:.2f}–{stack.t_end:.2f} s"
-    if stack.family != "strict-priority":  # the order is then by decreasing weight
+    if stack.family != STRICT_FAMILY:  # the order is then by decreasing weight
         window += f", {stack.family}: w relative to the posture regulariser's"
     title = (
         f"recognised stack ({window})"

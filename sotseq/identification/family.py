@@ -20,7 +20,8 @@ with the reason, when the motion does not determine it), gain and target, the ta
 decreasing weight.
 
 The acceleration-level families (TSID) are not fitted as weighted QPs: a window whose stack
-follows the second-order or minimum-jerk model stays strict.
+follows the second-order or minimum-jerk model stays strict unless the weighted QP is sure
+(:data:`SURE`) and surer, the two misfits being on different scales.
 """
 
 from __future__ import annotations
@@ -30,7 +31,6 @@ from collections.abc import Sequence
 import numpy as np
 
 from sotseq.identification.context import FAMILIES, IdentificationContext
-from sotseq.identification.plausibility import implausible
 from sotseq.identification.projector import _norms_after
 from sotseq.identification.stack import RecognisedTask, Stack
 from sotseq.identification.weighted import (
@@ -45,7 +45,7 @@ from sotseq.identification.weighted import (
     linear_error,
     velocity_problem,
 )
-from sotseq.identification.window import _Window, task_frames, window_root
+from sotseq.identification.window import _Window, checked_target, task_frames
 from sotseq.simulation.controller import SINGULAR_THRESHOLD
 from sotseq.tasks import FramePositionTask, GazeTask
 
@@ -214,17 +214,9 @@ def _recognised(
 ) -> RecognisedTask:
     """A weighted task as a recognised one (``residual_rms``: the stack's velocity misfit
     [rad/s]; ``explained``: what the fit loses without it)."""
-    context = window.context
     unexplained, residual_rms = weighted.relative_residual**2, weighted.residual_rms
-    candidate = context.library[task.name]
-    origin = direction = None
-    if isinstance(candidate, GazeTask):
-        origin = context.sweep.extras[task.name]["origin"][window.rows.stop - 1]
-        direction = (task.target - origin) / np.linalg.norm(task.target - origin)
-    root = window_root(context, window.frames)
-    unknown = implausible(
-        context.robot, candidate, task.target, task.gain, {}, context.dt, root, origin
-    )
+    candidate = window.context.library[task.name]
+    direction, unknown = checked_target(window, candidate, task.target, task.gain, {})
     if task.weight_spread > WEIGHT_SPREAD:
         unknown["weight"] = (
             f"the motion determines the weight only within a factor "

@@ -101,10 +101,10 @@ def identify_window(
 
     Then the controller family (``settings.family``, :mod:`sotseq.identification.family`):
     where the exponential stack has exponential tasks over the posture regulariser (or the
-    chosen stack is doubtful), it may be a weighted QP's; one is fitted from its tasks and
-    reported instead when it explains the joint velocities better (a lower BIC on the same
-    samples) — unless the stack chosen above follows another model and the weighted QP's
-    confidence is below :data:`SURE` or the other's.
+    chosen stack is not sure, below :data:`SURE`), it may be a weighted QP's; one is fitted
+    from its tasks and reported instead when it explains the joint velocities better (a lower
+    BIC on the same samples) — unless the stack chosen above follows another model and the
+    weighted QP's confidence is below :data:`SURE` or the other's.
 
     Args:
         context: from :func:`prepare_identification`.

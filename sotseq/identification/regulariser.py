@@ -124,7 +124,8 @@ def _second_order_regulariser(
     """The regulariser of an acceleration-resolved stack (TSID's posture, or its null-space
     damping, kp = 0): Q S q̈ = −kp Q S q − kd Q S q̇ + Q (kp q_ref), linear in (kp, kd,
     kp q_ref); accelerations are the derivative of the filtered velocity. The velocity
-    regressor carries noise, so kd comes out low (errors in variables: 22 % on pd-reach);
+    regressor carries noise, so kd comes out low (errors in variables: 22 % on pd-reach,
+    whose damping :func:`_null_space_damping` now fits better);
     correcting with the noise draws overshot (a spurious kp), so it is not done."""
     dt = window.dt
     qddot = np.gradient(window.qdot, dt, axis=0)

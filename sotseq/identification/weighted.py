@@ -212,7 +212,7 @@ def identify_weighted(
     best, pool = min(fits.values(), key=lambda fit_pool: fit_pool[0].rss)
     grown, left_out = _grow(problem, best, pool)
     chosen, dropped = _eliminate(problem, grown)
-    rivals = {n: m for n, m in {**left_out, **dropped}.items() if n not in chosen.errors}
+    rivals = {**left_out, **dropped}  # disjoint, and none of them in the chosen set
     rival = min(rivals, key=rivals.__getitem__, default=None)
     stack = problem.stack(problem.fit(chosen.errors, chosen.weights, chosen.damping))
     if rival is None:

@@ -343,15 +343,7 @@ def _recognised(
         chi = fit.details["velocity_chi"]
     else:
         chi = window.chi(fit, window.feature_noise(name))
-    direction = origin = None
-    if isinstance(task, GazeTask):
-        origin = window.context.sweep.extras[name]["origin"][window.rows.stop - 1]
-        direction = (fit.target - origin) / np.linalg.norm(fit.target - origin)
-    robot = window.context.robot
-    root = window_root(window.context, window.frames)
-    unidentifiable = implausible(
-        robot, task, np.asarray(fit.target), fit.gain, fit.details, window.context.dt, root, origin
-    )
+    direction, unidentifiable = checked_target(window, task, fit.target, fit.gain, fit.details)
     frame, other_frame = task_frames(task)
     return RecognisedTask(
         name=name,
@@ -375,12 +367,25 @@ def _recognised(
     )
 
 
-def window_root(context: IdentificationContext, frames: np.ndarray | slice) -> np.ndarray:
-    """``(3,)`` the root's mean position over ``frames`` [m] (zeros for a fixed base): where
-    :func:`~sotseq.identification.plausibility.implausible` measures reach from."""
-    if not context.robot.root_nq:
-        return np.zeros(3)
-    return context.velocity.q[frames, :3].mean(axis=0)
+def checked_target(
+    window: _Window, task: Task, target: np.ndarray, gain: float, details: dict[str, float]
+) -> tuple[np.ndarray | None, dict[str, str]]:
+    """A recognised task's gaze direction — the unit vector from the head's origin at the
+    window's last frame to ``target`` (None for other kinds) — and its parameters outside
+    their plausible range, reach measured from the root's mean position over the window
+    (:func:`~sotseq.identification.plausibility.implausible`)."""
+    context = window.context
+    origin = direction = None
+    if isinstance(task, GazeTask):
+        origin = context.sweep.extras[task.name]["origin"][window.rows.stop - 1]
+        direction = (target - origin) / np.linalg.norm(target - origin)
+    root = (
+        context.velocity.q[window.frames, :3].mean(axis=0) if context.robot.root_nq else np.zeros(3)
+    )
+    unknown = implausible(
+        context.robot, task, np.asarray(target), gain, details, context.dt, root, origin
+    )
+    return direction, unknown
 
 
 def task_frames(task: Task) -> tuple[str | None, str | None]:

@@ -19,6 +19,7 @@ import numpy as np
 from sotseq.engine import Engine, SerialEngine
 from sotseq.errors import SotseqError
 from sotseq.identification import IdentificationSettings, Stack, identify_stack
+from sotseq.identification.family import STRICT_FAMILY, WEIGHTED_FAMILY
 from sotseq.identification.replay import REPLAYABLE, replay_stack
 from sotseq.identification.stack import RecognisedTask
 from sotseq.simulation.scenarios import generate
@@ -28,7 +29,7 @@ logger = logging.getLogger(__name__)
 POSITION_KINDS = ("frame_position", "com", "relative_position")
 # the task model a recogniser should report for a generator's task (truth "model")
 EXPECTED_MODEL = {"second-order": "second-order", "minimum-jerk": "minimum-jerk"}
-WEIGHTED_TRUTH = ("weighted", "weighted-qp")  # the truth's model of a weighted IK's tasks
+WEIGHTED_TRUTH = ("weighted", WEIGHTED_FAMILY)  # the truth's model of a weighted IK's tasks
 
 
 @dataclass(frozen=True)
@@ -51,7 +52,7 @@ class MotionResult:
     # relative, of a weighted QP's tasks whose weight the stack reports (truth's over its
     # posture regulariser's)
     weight_errors: tuple[float, ...] = ()
-    family: str = "strict-priority"
+    family: str = STRICT_FAMILY
 
     @property
     def exact(self) -> bool:
@@ -131,7 +132,9 @@ class EvaluationReport:
             if self._all("gain_errors").size
             else float("nan"),
             "model_choice_accuracy": self.model_choice_accuracy,
-            "weighted_qp_share": float(np.mean([r.family == "weighted-qp" for r in self.results])),
+            "weighted_qp_share": float(
+                np.mean([r.family == WEIGHTED_FAMILY for r in self.results])
+            ),
             "median_relative_weight_error": self.median_weight_error,
             "weights_reported": int(self._all("weight_errors").size),
             "median_replay_feature_rms": self.median_replay_feature_rms,
@@ -174,8 +177,8 @@ def compare(
         model = EXPECTED_MODEL.get(expected.get("model", "exponential"), "exponential")
         if expected["kind"] == "posture":
             model = "posture-regulariser"
-        if recognised.model == "weighted-qp" and expected.get("model") in WEIGHTED_TRUTH:
-            model = "weighted-qp"  # the weighted QP recognised as one, the regulariser too
+        if recognised.model == WEIGHTED_FAMILY and expected.get("model") in WEIGHTED_TRUTH:
+            model = WEIGHTED_FAMILY  # the weighted QP recognised as one, the regulariser too
         models.append(recognised.model == model)
         if model == "second-order" and recognised.model == model:
             for key in ("kp", "kd"):
